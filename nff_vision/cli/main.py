@@ -1,0 +1,28 @@
+"""``nff <domain> <verb>``."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import nbody
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="nff", description="Neural Force Fields: learn, predict, plan.")
+    sub = p.add_subparsers(dest="domain", required=True)
+    nbody.add_parser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, KeyError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

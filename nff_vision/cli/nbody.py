@@ -1,0 +1,93 @@
+"""``nff nbody <verb>``: a thin layer over ``nff_vision.domains.nbody``."""
+from __future__ import annotations
+
+import argparse
+
+from .common import report
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("nbody", help="N-body gravitational systems (REBOUND)")
+    v = p.add_subparsers(dest="verb", required=True)
+
+    g = v.add_parser("generate", help="simulate the train/val/within/cross splits with REBOUND")
+    g.add_argument("--out", default="data/nbody")
+    g.add_argument("--splits", default="train,val,within,cross")
+    g.add_argument("--scale", type=float, default=1.0, help="multiply every case's count (1.0 = paper)")
+    g.add_argument("--workers", type=int, default=2)
+    g.add_argument("--overwrite", action="store_true")
+    g.set_defaults(func=_generate)
+
+    t = v.add_parser("train", help="train a registered N-body model")
+    t.add_argument("--data", default="data/nbody")
+    t.add_argument("--out", default="runs/nbody")
+    t.add_argument("--config", default=None, help="experiment JSON (e.g. models/nbody/config.json)")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="e.g. train.epochs=10 model.hidden=64")
+    t.add_argument("--device", default="cpu")
+    t.set_defaults(func=_train)
+
+    e = v.add_parser("evaluate", help="Table 1 metrics: within [0,T], within [0,3T], cross")
+    e.add_argument("--ckpt", default="models/nbody/nff.pt")
+    e.add_argument("--data", default="data/nbody")
+    e.add_argument("--horizon", type=int, default=50)
+    e.add_argument("--json", default=None)
+    e.set_defaults(func=_evaluate)
+
+    pl = v.add_parser("plan", help="recover initial states from the state at a target frame")
+    pl.add_argument("--ckpt", default="models/nbody/nff.pt")
+    pl.add_argument("--data", default="data/nbody")
+    pl.add_argument("--method", choices=["backward", "gradient"], default="backward")
+    pl.add_argument("--target-frame", type=int, default=49)
+    pl.add_argument("--n", type=int, default=200)
+    pl.add_argument("--iters", type=int, default=100)
+    pl.add_argument("--lr", type=float, default=0.1)
+    pl.add_argument("--json", default=None)
+    pl.set_defaults(func=_plan)
+
+    f = v.add_parser("field", help="learned force around a central mass vs Newton's 1/r^2")
+    f.add_argument("--ckpt", default="models/nbody/nff.pt")
+    f.add_argument("--out", default="out/nbody_field.png")
+    f.add_argument("--json", default=None)
+    f.add_argument("--central", type=float, default=5.0)
+    f.add_argument("--test-mass", type=float, default=0.075)
+    f.set_defaults(func=_field)
+
+
+def _generate(a: argparse.Namespace) -> None:
+    from ..domains.nbody.generate import generate
+
+    for split, path in generate(a.out, a.splits.split(","), workers=a.workers, scale=a.scale, overwrite=a.overwrite).items():
+        print(f"{split}: {path}")
+
+
+def _train(a: argparse.Namespace) -> None:
+    from ..domains.nbody.api import load_experiment, train
+
+    exp, _ = load_experiment(a.config, a.set)
+    print(f"wrote {train(a.data, a.out, exp, device=a.device)}")
+
+
+def _evaluate(a: argparse.Namespace) -> None:
+    from ..domains.nbody.api import evaluate
+
+    report(evaluate(a.ckpt, a.data, a.horizon), a.json, ("rmse", "fpe", "pce", "r"))
+
+
+def _plan(a: argparse.Namespace) -> None:
+    from ..domains.nbody.api import plan
+
+    report(plan(a.ckpt, a.data, a.target_frame, a.n, a.method, a.iters, a.lr), a.json, ("mse", "wall_s"))
+
+
+def _field(a: argparse.Namespace) -> None:
+    from ..domains.nbody.api import newton_field
+    from ..domains.nbody.plots import plot_field
+    from ..io import write_json
+
+    res = newton_field(a.ckpt, a.central, a.test_mass)
+    plot_field(res, a.out)
+    json_path = a.json or str(a.out).rsplit(".", 1)[0] + ".json"
+    write_json(json_path, res)
+    inside = [e for d, e in zip(res["distance"], res["relative_error"]) if 1.0 <= d <= 3.0]
+    print(f"median relative error of the learned force for r in [1, 3]: {sorted(inside)[len(inside) // 2]:.3f}")
+    print(f"wrote {a.out} and {json_path}")

@@ -1,0 +1,66 @@
+"""Strict dataclass configs: unknown keys fail loudly, values round-trip through checkpoints."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
+    """Builds dataclass ``cls`` from ``data``; nested dataclass fields are built recursively.
+
+    Raises:
+        KeyError: a key of ``data`` is not a field of ``cls`` (the message lists the valid ones).
+    """
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise KeyError(f"{where}: unknown key(s) {unknown} for {cls.__name__}; valid keys: {sorted(fields)}")
+    kwargs = {}
+    for name, value in data.items():
+        ftype = fields[name].type
+        sub = _dataclass_type(ftype, cls)
+        if sub is not None and isinstance(value, dict):
+            value = from_dict(sub, value, where=f"{where}.{name}")
+        kwargs[name] = value
+    return cls(**kwargs)
+
+
+def _dataclass_type(ftype: Any, owner: type) -> type | None:
+    if isinstance(ftype, str):  # postponed annotations
+        import sys
+        ftype = vars(sys.modules[owner.__module__]).get(ftype)
+    return ftype if dataclasses.is_dataclass(ftype) else None
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def apply_overrides(cfg: T, overrides: list[str]) -> T:
+    """Returns a copy of ``cfg`` with ``key=value`` overrides (dotted keys reach nested configs).
+
+    Values are parsed as Python literals where possible (``lr=1e-3``, ``method='rk4'`` or ``method=rk4``).
+    """
+    import ast
+
+    data = to_dict(cfg)
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r} is not of the form key=value")
+        key, raw = item.split("=", 1)
+        try:
+            value = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            value = raw
+        node = data
+        parts = key.split(".")
+        for p in parts[:-1]:
+            if p not in node or not isinstance(node[p], dict):
+                raise KeyError(f"override {item!r}: {p!r} is not a nested config")
+            node = node[p]
+        if parts[-1] not in node:
+            raise KeyError(f"override {item!r}: unknown key {parts[-1]!r}; valid keys: {sorted(node)}")
+        node[parts[-1]] = value
+    return from_dict(type(cfg), data)

@@ -1,0 +1,45 @@
+"""Checkpoints carry everything needed to rebuild a model: registry name, config, weights, history."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from ..config import to_dict
+from ..io import atomic_path
+from .registry import create_model
+
+
+def save_checkpoint(path: str | os.PathLike, model: nn.Module, **extra: Any) -> None:
+    """Atomically writes ``model`` (built by ``create_model``) and ``extra`` entries to ``path``."""
+    payload = {"model_name": model.model_name, "model_config": to_dict(model.config),
+               "state_dict": model.state_dict(), **extra}
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # noqa: BLE001 - re-raised with the file's name
+        raise ValueError(f"checkpoint {path} cannot be read ({type(e).__name__}: {e})") from e
+    for key in ("model_name", "model_config", "state_dict"):
+        if key not in ckpt:
+            raise ValueError(f"checkpoint {path} lacks the field {key!r}")
+    return ckpt
+
+
+def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> nn.Module:
+    """Rebuilds a model from its checkpoint alone (config inside), in eval mode."""
+    import nff_vision.domains  # noqa: F401 - registers every model
+
+    ckpt = read_checkpoint(path)
+    model = create_model(ckpt["model_name"], ckpt["model_config"])
+    model.load_state_dict(ckpt["state_dict"])
+    return model.to(device).eval()

@@ -1,0 +1,82 @@
+"""Trajectories in generalised coordinates, and the training segments cut from them."""
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+
+@dataclasses.dataclass
+class Trajectories:
+    """A batch of ragged trajectories, padded.
+
+    Attributes:
+        q: ``[S, T, N, D]`` generalised positions (e.g. x, y, z; or x, y, angle).
+        qd: ``[S, T, N, D]`` their time derivatives.
+        length: ``[S]`` number of valid frames of each trajectory.
+        valid: ``[S, N]`` bool, real (non-padding) objects.
+        dt: time between frames.
+        ctx: per-trajectory constants a domain needs, each ``[S, ...]`` (masses, static flags, ...).
+    """
+
+    q: torch.Tensor
+    qd: torch.Tensor
+    length: torch.Tensor
+    valid: torch.Tensor
+    dt: float
+    ctx: dict[str, torch.Tensor] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        S, T, N, D = self.q.shape
+        if self.qd.shape != self.q.shape:
+            raise ValueError(f"qd shape {tuple(self.qd.shape)} != q shape {tuple(self.q.shape)}")
+        if self.length.shape != (S,) or self.valid.shape != (S, N):
+            raise ValueError(f"length must be [{S}] and valid [{S}, {N}]; got {tuple(self.length.shape)}, {tuple(self.valid.shape)}")
+        for k, v in self.ctx.items():
+            if v.shape[0] != S:
+                raise ValueError(f"ctx[{k!r}] has leading size {v.shape[0]}, expected {S}")
+
+    def __len__(self) -> int:
+        return self.q.shape[0]
+
+    @property
+    def n_frames(self) -> int:
+        return self.q.shape[1]
+
+    def select(self, idx: torch.Tensor | slice) -> "Trajectories":
+        return Trajectories(self.q[idx], self.qd[idx], self.length[idx], self.valid[idx], self.dt,
+                            {k: v[idx] for k, v in self.ctx.items()})
+
+    def truncate(self, frames: int) -> "Trajectories":
+        """The first ``frames`` frames of every trajectory."""
+        return Trajectories(self.q[:, :frames], self.qd[:, :frames], self.length.clamp(max=frames), self.valid,
+                            self.dt, dict(self.ctx))
+
+    def to(self, device: torch.device | str) -> "Trajectories":
+        return Trajectories(self.q.to(device), self.qd.to(device), self.length.to(device), self.valid.to(device),
+                            self.dt, {k: v.to(device) for k, v in self.ctx.items()})
+
+    def times(self, frames: int | None = None) -> torch.Tensor:
+        """``[T]`` frame times ``0, dt, 2 dt, ...`` (exactly ``dt`` apart)."""
+        frames = self.n_frames if frames is None else frames
+        return torch.arange(frames, dtype=self.q.dtype, device=self.q.device) * self.dt
+
+
+def segments(traj: Trajectories, frames: int, stride: int = 1) -> Trajectories:
+    """Every window of ``frames`` consecutive valid frames (starts ``stride`` apart), as trajectories.
+
+    A trajectory of length L gives ``(L - frames) // stride + 1`` windows; ctx is repeated per window.
+    """
+    if frames < 2:
+        raise ValueError(f"a training segment needs at least 2 frames, got {frames}")
+    S, T = traj.q.shape[:2]
+    if T < frames:
+        raise ValueError(f"trajectories have {T} frames, fewer than the segment length {frames}")
+    starts = torch.arange(0, T - frames + 1, stride, device=traj.q.device)  # [K]
+    keep = starts[None, :] + frames <= traj.length[:, None]  # [S, K]
+    s_idx, k_idx = keep.nonzero(as_tuple=True)
+    t_idx = starts[k_idx][:, None] + torch.arange(frames, device=traj.q.device)  # [W, frames]
+    q = traj.q[s_idx[:, None], t_idx]  # [W, frames, N, D]
+    qd = traj.qd[s_idx[:, None], t_idx]
+    length = torch.full((len(s_idx),), frames, dtype=traj.length.dtype, device=traj.q.device)
+    return Trajectories(q, qd, length, traj.valid[s_idx], traj.dt, {k: v[s_idx] for k, v in traj.ctx.items()})

@@ -1,0 +1,71 @@
+"""The Neural Force Field of eq. (1): a DeepONet summed over each query object's neighbours.
+
+    F(z^q) = W ( sum_{i in G(q)} f_theta(z^i) * f_phi(z^q | z^i) ) + b
+
+``f_theta`` (branch) sees the source object alone, so it runs once per object; ``f_phi`` (trunk) sees the
+query in coordinates relative to the source, so it runs once per interacting pair. The domain supplies the
+features and the interaction mask G (contact, spring, attraction; padding, static and removed objects
+masked); this module knows no physics and no integrator. Only pairs inside G are evaluated.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def mlp(n_in: int, hidden: int, n_out: int, layers: int, act: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    """``layers`` linear layers with ``act`` between them (``layers >= 1``)."""
+    if layers < 1:
+        raise ValueError(f"an MLP needs at least one layer, got {layers}")
+    dims = [n_in] + [hidden] * (layers - 1) + [n_out]
+    mods: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
+        if i:
+            mods.append(act())
+        mods.append(nn.Linear(a, b))
+    return nn.Sequential(*mods)
+
+
+def gather_pairs(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Indices ``(b, q, s)`` of the True entries of an interaction mask ``[B, N, N]`` (query, source)."""
+    if mask.dim() != 3 or mask.shape[1] != mask.shape[2]:
+        raise ValueError(f"interaction mask must be [B, N, N], got {tuple(mask.shape)}")
+    b, q, s = mask.nonzero(as_tuple=True)
+    return b, q, s
+
+
+class DeepONetField(nn.Module):
+    """Pairwise DeepONet force field (eq. 1).
+
+    Args:
+        branch_in: features per source object (``f_theta``'s input).
+        trunk_in: features per (query, source) pair (``f_phi``'s input).
+        out_dim: force dimensions (e.g. 3 for 3-D force, 3 for 2-D force + torque).
+        hidden: width of both networks and of the product space.
+        layers: linear layers in each network (paper: 3).
+    """
+
+    def __init__(self, branch_in: int, trunk_in: int, out_dim: int, hidden: int = 256, layers: int = 3):
+        super().__init__()
+        self.branch = mlp(branch_in, hidden, hidden, layers)
+        self.trunk = mlp(trunk_in, hidden, hidden, layers)
+        self.out = nn.Linear(hidden, out_dim)  # W and b of eq. (1)
+
+    def forward(self, source: torch.Tensor, pair: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Force on every query object.
+
+        Args:
+            source: ``[B, N, Fb]`` per-object branch features.
+            pair: ``[B, N, N, Fp]`` features of query q relative to source s at ``[:, q, s]``.
+            mask: ``[B, N, N]`` bool, True where source s acts on query q.
+
+        Returns:
+            ``[B, N, out_dim]`` summed force (``b`` only where a query has no neighbour).
+        """
+        B, N = source.shape[:2]
+        branch = self.branch(source)  # [B, N, H], once per object
+        b, q, s = gather_pairs(mask)
+        trunk = self.trunk(pair[b, q, s])  # [P, H], once per interacting pair
+        prod = (trunk * branch[b, s]).float()  # [P, H]; summed in fp32 even under autocast
+        summed = prod.new_zeros(B * N, prod.shape[-1]).index_add_(0, b * N + q, prod)
+        return self.out(summed.view(B, N, -1))  # [B, N, out_dim]

@@ -1,0 +1,149 @@
+"""ODE integrators over tuples of tensors. They know nothing of physics.
+
+``odeint(func, y0, t, method=...)`` integrates ``dy/dt = func(t, y)`` where ``y`` is a tuple of tensors and
+returns every state at the output times ``t`` (``[T]``, increasing for forward or decreasing for
+time-reversed integration; the same code path serves both). Fixed-grid methods take ``step_size`` and
+split every output interval into ``ceil(|dt| / step_size)`` equal substeps; ``adaptive`` uses torchdiffeq's
+dopri5 with ``rtol = atol = tol``. ``verlet`` (velocity Verlet, order 2, one evaluation per step) is for
+states ``(x, dx/dt)`` of a second-order system; it is symplectic when the acceleration depends on x only.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, Sequence
+
+import torch
+
+State = tuple[torch.Tensor, ...]
+VectorField = Callable[[torch.Tensor, State], State]
+
+
+@dataclasses.dataclass(frozen=True)
+class Tableau:
+    """Explicit Runge-Kutta tableau: ``c`` nodes, ``a`` lower-triangular rows, ``b`` weights."""
+
+    order: int
+    c: tuple[float, ...]
+    a: tuple[tuple[float, ...], ...]
+    b: tuple[float, ...]
+
+
+FIXED_GRID: dict[str, Tableau] = {
+    "euler": Tableau(1, (0.0,), ((),), (1.0,)),
+    "midpoint": Tableau(2, (0.0, 0.5), ((), (0.5,)), (0.0, 1.0)),
+    "heun3": Tableau(3, (0.0, 1 / 3, 2 / 3), ((), (1 / 3,), (0.0, 2 / 3)), (0.25, 0.0, 0.75)),
+    "rk4": Tableau(4, (0.0, 0.5, 0.5, 1.0), ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6)),
+}
+SECOND_ORDER = ("verlet",)
+METHODS = (*FIXED_GRID, *SECOND_ORDER, "adaptive")
+
+
+@dataclasses.dataclass
+class IntegratorConfig:
+    """How a learned system is integrated. Paper default (N-body, Table 2 main column): Euler at 1e-3."""
+
+    method: str = "euler"
+    step_size: float = 1e-3
+    tol: float = 1e-5  # adaptive only: rtol = atol
+
+    def __post_init__(self) -> None:
+        check_method(self.method)
+        if self.method != "adaptive" and not self.step_size > 0:
+            raise ValueError(f"integrator step_size must be > 0, got {self.step_size}")
+
+
+def check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown integration method {method!r}; valid methods: {list(METHODS)}")
+
+
+class CountingField:
+    """Wraps a vector field and counts its evaluations (``nfe``)."""
+
+    def __init__(self, func: VectorField):
+        self.func, self.nfe = func, 0
+
+    def __call__(self, t: torch.Tensor, y: State) -> State:
+        self.nfe += 1
+        return self.func(t, y)
+
+
+def rk_step(func: VectorField, tableau: Tableau, t: torch.Tensor, y: State, h: torch.Tensor) -> State:
+    """One explicit Runge-Kutta step of signed size ``h``."""
+    ks: list[State] = []
+    for c, row in zip(tableau.c, tableau.a):
+        yi = y
+        if row:
+            yi = tuple(
+                yc + h * sum(a * k[j] for a, k in zip(row, ks) if a != 0.0) for j, yc in enumerate(y)
+            )
+        ks.append(func(t + c * h, yi))
+    return tuple(yc + h * sum(b * k[j] for b, k in zip(tableau.b, ks) if b != 0.0) for j, yc in enumerate(y))
+
+
+def verlet_step(func: VectorField, t: torch.Tensor, y: State, h: torch.Tensor,
+                accel: torch.Tensor | None) -> tuple[State, torch.Tensor]:
+    """One kick-drift-kick step for ``y = (x, v)``; ``accel`` at ``(t, y)`` is reused from the last step."""
+    x, v = y
+    if accel is None:
+        accel = func(t, y)[1]
+    v_half = v + 0.5 * h * accel
+    x1 = x + h * v_half
+    accel1 = func(t + h, (x1, v_half))[1]
+    return (x1, v_half + 0.5 * h * accel1), accel1
+
+
+def odeint(
+    func: VectorField,
+    y0: Sequence[torch.Tensor],
+    t: torch.Tensor,
+    method: str = "euler",
+    step_size: float | None = None,
+    tol: float = 1e-5,
+) -> tuple[State, int]:
+    """Integrates ``func`` from ``y0`` at ``t[0]`` and returns (states at every ``t`` stacked on dim 0, nfe).
+
+    Args:
+        func: ``f(t, y) -> dy/dt`` with ``y`` a tuple of tensors.
+        y0: initial state, a tuple of tensors of any shapes.
+        t: ``[T]`` output times, strictly monotone (decreasing integrates backward in time).
+        method: one of ``METHODS``.
+        step_size: substep length for fixed-grid methods.
+        tol: relative and absolute tolerance of the adaptive method.
+
+    Returns:
+        ``(ys, nfe)``: ``ys[j]`` is ``[T, *y0[j].shape]``; ``nfe`` counts vector-field evaluations.
+    """
+    check_method(method)
+    y0 = tuple(y0)
+    if t.dim() != 1 or t.numel() < 1:
+        raise ValueError(f"t must be a 1-D tensor of output times, got shape {tuple(t.shape)}")
+    diffs = t[1:] - t[:-1]
+    if t.numel() > 1 and not (bool((diffs > 0).all()) or bool((diffs < 0).all())):
+        raise ValueError("t must be strictly increasing or strictly decreasing")
+    counted = CountingField(func)
+    if method == "adaptive":
+        import torchdiffeq
+
+        ys = torchdiffeq.odeint(counted, y0, t, method="dopri5", rtol=tol, atol=tol)
+        return tuple(ys), counted.nfe
+    if step_size is None or not step_size > 0:
+        raise ValueError(f"method {method!r} needs a step_size > 0, got {step_size}")
+    if method in SECOND_ORDER and len(y0) != 2:
+        raise ValueError(f"method {method!r} integrates states (x, dx/dt); got a state of {len(y0)} tensors")
+    out = [[y] for y in y0]
+    y, accel = y0, None
+    for k in range(t.numel() - 1):
+        span = float(t[k + 1] - t[k])
+        n = max(1, math.ceil(abs(span) / step_size - 1e-9))
+        h = t.new_tensor(span / n)
+        tk = t[k]
+        for i in range(n):
+            if method == "verlet":
+                y, accel = verlet_step(counted, tk + i * h, y, h, accel)
+            else:
+                y = rk_step(counted, FIXED_GRID[method], tk + i * h, y, h)
+        for j, yj in enumerate(y):
+            out[j].append(yj)
+    return tuple(torch.stack(o) for o in out), counted.nfe

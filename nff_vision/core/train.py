@@ -1,0 +1,142 @@
+"""The one trainer: autoregressive rollouts on short segments, masked MSE, Adam + cosine, resumable.
+
+Every domain and model trains through ``fit``. A model only has to provide
+``simulate(traj: Trajectories) -> (q, qd)`` of shape ``[B, T, N, D]``: the rollout of each segment from its
+first true frame. The loss is the MSE of positions (plus ``velocity_weight`` times that of velocities) over
+valid objects of every predicted frame.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from ..config import to_dict
+from .checkpoint import read_checkpoint, save_checkpoint
+from .data import Trajectories, segments
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Defaults are the paper's N-body settings (Appendix C.1)."""
+
+    epochs: int = 5000
+    segment: int = 5  # frames per training segment (paper: 50-step trajectories -> 5-step segments)
+    batch_size: int = 2250  # segments per step (paper: 50 trajectories x 45 segments)
+    lr: float = 5e-4
+    lr_min: float = 1e-7
+    weight_decay: float = 1e-5
+    velocity_weight: float = 1.0
+    grad_clip: float = 0.0  # max gradient norm; 0 disables
+    autocast_bf16: bool = False  # bf16 matmuls (CPU AMX / GPU); integration stays fp32
+    seed: int = 0
+    checkpoint_every: int = 10  # epochs
+    max_minutes: float = 0.0  # stop (with a checkpoint) after this wall time; 0 = no limit
+
+
+def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """MSE over ``[B, T, N, D]`` entries of valid objects (``valid`` ``[B, N]``)."""
+    m = valid[:, None, :, None].to(pred.dtype).expand_as(pred)
+    return ((pred - true) ** 2 * m).sum() / m.sum().clamp(min=1)
+
+
+def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:
+    ctx = torch.autocast(batch.q.device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else contextlib.nullcontext()
+    with ctx:
+        q, qd = model.simulate(batch)
+    loss = masked_mse(q.float(), batch.q, batch.valid)
+    if cfg.velocity_weight:
+        loss = loss + cfg.velocity_weight * masked_mse(qd.float(), batch.qd, batch.valid)
+    return loss
+
+
+@torch.no_grad()
+def evaluate_loss(model: nn.Module, segs: Trajectories, cfg: TrainConfig) -> float:
+    model.eval()
+    total, count = 0.0, 0
+    for i in range(0, len(segs), cfg.batch_size):
+        b = segs.select(slice(i, i + cfg.batch_size))
+        total += float(segment_loss(model, b, cfg)) * len(b)
+        count += len(b)
+    model.train()
+    return total / max(count, 1)
+
+
+def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
+        val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
+        progress: bool = True, until: int | None = None) -> dict[str, Any]:
+    """Trains ``model`` on segments of ``train``; writes ``out_dir/last.pt`` (resumable) and ``best.pt``.
+
+    ``until`` stops after that epoch (with a checkpoint) while the schedule still spans ``cfg.epochs``;
+    a later call with ``resume=True`` continues exactly where it stopped.
+
+    Returns the history: per-epoch train loss, validation loss where computed, wall time.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    device = next(model.parameters()).device
+    segs = segments(train, cfg.segment).to(device)
+    val_segs = segments(val, cfg.segment).to(device) if val is not None else None
+    steps_per_epoch = math.ceil(len(segs) / cfg.batch_size)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch, eta_min=cfg.lr_min)
+    history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
+    start_epoch, best, wall0 = 0, math.inf, 0.0
+    last = out_dir / "last.pt"
+    if resume and last.exists():
+        ck = read_checkpoint(last)
+        model.load_state_dict(ck["state_dict"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        start_epoch, history, best = ck["epoch"], ck["history"], ck["best_val"]
+        wall0 = history["wall_s"][-1] if history["wall_s"] else 0.0
+    extra = {"train_config": to_dict(cfg), "meta": meta or {}}
+
+    def checkpoint(epoch: int) -> None:
+        save_checkpoint(last, model, optimizer=opt.state_dict(), scheduler=sched.state_dict(), epoch=epoch,
+                        history=history, best_val=best, **extra)
+
+    t0 = time.perf_counter() - wall0
+    model.train()
+    bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, disable=not progress,
+               desc="train", unit="epoch")
+    for epoch in bar:
+        gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)  # same order after a resume
+        perm = torch.randperm(len(segs), generator=gen).to(device)
+        total = 0.0
+        for i in range(steps_per_epoch):
+            batch = segs.select(perm[i * cfg.batch_size:(i + 1) * cfg.batch_size])
+            loss = segment_loss(model, batch, cfg)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"training loss became {float(loss)} at epoch {epoch}, step {i}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip:
+                nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            sched.step()
+            total += loss.item() * len(batch)
+        history["epoch"].append(epoch + 1)
+        history["loss"].append(total / len(segs))
+        history["wall_s"].append(time.perf_counter() - t0)
+        done = epoch + 1 == cfg.epochs
+        out_of_time = bool(cfg.max_minutes and history["wall_s"][-1] > 60 * cfg.max_minutes)
+        out_of_time |= until is not None and epoch + 1 >= until
+        if (epoch + 1) % cfg.checkpoint_every == 0 or done or out_of_time:
+            vl = evaluate_loss(model, val_segs, cfg) if val_segs is not None else history["loss"][-1]
+            history["val_loss"].append((epoch + 1, vl))
+            if vl < best:
+                best = vl
+                save_checkpoint(out_dir / "best.pt", model, epoch=epoch + 1, val_loss=vl, **extra)
+            checkpoint(epoch + 1)
+            bar.set_postfix(loss=f"{history['loss'][-1]:.3g}", val=f"{vl:.3g}")
+        if out_of_time:
+            break
+    return history

@@ -1,0 +1,2 @@
+"""Domains plug into the core through a force model; importing this package registers their models."""
+from .nbody import model as _nbody_model  # noqa: F401

@@ -1,0 +1,1 @@
+"""N-body (REBOUND): gravitational systems around a central mass."""

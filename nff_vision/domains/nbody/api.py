@@ -1,0 +1,161 @@
+"""N-body experiments as functions: train, evaluate (Table 1), plan (Table 3 / A3), force-field probe."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ...config import apply_overrides, from_dict, to_dict
+from ...core.checkpoint import load_model, save_checkpoint
+from ...core.metrics import mean_sem, summarize, trajectory_metrics
+from ...core.registry import create_model, model_config_class
+from ...core.train import TrainConfig, fit
+from .data import load_trajectories
+
+
+@dataclasses.dataclass
+class ExperimentConfig:
+    """What ``nff nbody train`` runs: a registered model, its config and the trainer's config."""
+
+    model: str = "nbody_nff"
+    model_config: dict = dataclasses.field(default_factory=dict)
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+
+
+def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> tuple[ExperimentConfig, Any]:
+    """Reads an experiment JSON (unknown keys fail) and applies ``train.x=...`` / ``model.x=...`` overrides."""
+    exp = ExperimentConfig()
+    if path is not None:
+        exp = from_dict(ExperimentConfig, json.loads(Path(path).read_text()), where=str(path))
+    mcfg = from_dict(model_config_class(exp.model), exp.model_config, where=f"{path}: model_config")
+    mo = [o[len("model."):] for o in overrides if o.startswith("model.")]
+    to = [o[len("train."):] for o in overrides if o.startswith("train.")]
+    bad = [o for o in overrides if not o.startswith(("model.", "train."))]
+    if bad:
+        raise ValueError(f"overrides must start with 'model.' or 'train.': {bad}")
+    mcfg = apply_overrides(mcfg, mo)
+    exp = dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to))
+    return exp, mcfg
+
+
+def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,
+          progress: bool = True, device: str = "cpu") -> Path:
+    """Trains on ``train.npz`` (validating on ``val.npz`` when present); returns the final checkpoint path."""
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    torch.manual_seed(exp.train.seed)
+    model = create_model(exp.model, exp.model_config).to(device)
+    tr = load_trajectories(data_dir / "train.npz")
+    val = load_trajectories(data_dir / "val.npz") if (data_dir / "val.npz").exists() else None
+    hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress,
+               meta={"data": str(data_dir), "experiment": to_dict(exp)})
+    final = out_dir / "model.pt"
+    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
+                    meta={"data": str(data_dir), "n_train": len(tr), "wall_s": hist["wall_s"][-1]})
+    return final
+
+
+def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64, start: int = 0):
+    qs = []
+    with torch.no_grad():
+        for i in range(0, len(traj), batch):
+            qs.append(model.simulate(traj.select(slice(i, i + batch)), frames=frames, start=start)[0])
+    return torch.cat(qs)
+
+
+def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int = 50,
+             device: str = "cpu") -> dict[str, dict[str, float]]:
+    """Table 1 N-body columns: within [0,T], within [0,3T], cross [0,3T] (``T = horizon`` frames)."""
+    model = load_model(ckpt, device)
+    data_dir = Path(data_dir)
+    out = {}
+    settings = [("within_T", "within", horizon), ("within_3T", "within", 3 * horizon), ("cross_3T", "cross", 3 * horizon)]
+    for name, split, frames in settings:
+        path = data_dir / f"{split}.npz"
+        if not path.exists():
+            continue
+        traj = load_trajectories(path).truncate(frames).to(device)
+        t0 = time.perf_counter()
+        pred = _rollout(model, traj, traj.n_frames)
+        wall = time.perf_counter() - t0
+        res = summarize(trajectory_metrics(pred, traj.q, traj.valid, traj.length))
+        res["rollout_s"] = wall
+        out[name] = res
+    return out
+
+
+def backward_plan(model, traj, target_frame: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Integrates the true state at ``target_frame`` back to t = 0; returns recovered ``q0, qd0`` ``[B, N, 3]``."""
+    times = torch.arange(target_frame, -1, -1, dtype=traj.q.dtype) * traj.dt  # decreasing
+    with torch.no_grad():
+        q, qd = model.rollout(traj.q[:, target_frame], traj.qd[:, target_frame], traj.ctx, times)
+    return q[:, -1], qd[:, -1]
+
+
+def gradient_plan(model, traj, target_frame: int, iters: int = 100, lr: float = 0.1) -> tuple[torch.Tensor, torch.Tensor]:
+    """Optimises the initial state with Adam so that the forward rollout hits the target (baselines' planner).
+
+    Starts from the target state itself; the loss is the MSE of the state at ``target_frame``.
+    """
+    q0 = traj.q[:, target_frame].clone().requires_grad_(True)
+    qd0 = traj.qd[:, target_frame].clone().requires_grad_(True)
+    opt = torch.optim.Adam([q0, qd0], lr=lr)
+    times = traj.times(target_frame + 1)
+    m = traj.valid[..., None].float()
+    for _ in range(iters):
+        q, qd = model.rollout(q0, qd0, traj.ctx, times)
+        loss = (((q[:, -1] - traj.q[:, target_frame]) ** 2 + (qd[:, -1] - traj.qd[:, target_frame]) ** 2) * m).sum() / m.sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return q0.detach(), qd0.detach()
+
+
+def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int = 49, n: int = 200,
+         method: str = "backward", iters: int = 100, lr: float = 0.1, device: str = "cpu") -> dict[str, dict[str, float]]:
+    """Initial-condition recovery for ``n`` scenarios per split: MSE over positions and velocities, wall time."""
+    model = load_model(ckpt, device)
+    out = {}
+    for split in ("within", "cross"):
+        path = Path(data_dir) / f"{split}.npz"
+        if not path.exists():
+            continue
+        traj = load_trajectories(path).select(slice(0, n)).to(device)
+        t0 = time.perf_counter()
+        if method == "backward":
+            q0, qd0 = backward_plan(model, traj, target_frame)
+        elif method == "gradient":
+            q0, qd0 = gradient_plan(model, traj, target_frame, iters, lr)
+        else:
+            raise ValueError(f"unknown planning method {method!r}; valid: ['backward', 'gradient']")
+        wall = time.perf_counter() - t0
+        m = traj.valid.float()
+        err = ((q0 - traj.q[:, 0]) ** 2).sum(-1) + ((qd0 - traj.qd[:, 0]) ** 2).sum(-1)  # [B, N]
+        mse = (err * m).sum(1) / (m.sum(1) * 6)
+        mean, sem = mean_sem(mse)
+        out[split] = {"mse": mean, "mse_sem": sem, "wall_s": wall, "n": len(traj), "method": method}
+    return out
+
+
+def newton_field(ckpt: str | os.PathLike, central: float = 5.0, test_mass: float = 0.075,
+                 distances: torch.Tensor | None = None) -> dict[str, Any]:
+    """Learned force on a test body at distance r from a central mass vs Newton's G m1 m2 / r^2 (G = 1).
+
+    The test body sits on the +x axis; the reported ``radial`` force is the component toward the centre.
+    """
+    model = load_model(ckpt)
+    r = torch.linspace(0.5, 6.0, 45) if distances is None else distances
+    q = torch.zeros(len(r), 2, 3)
+    q[:, 1, 0] = r
+    ctx = {"mass": torch.tensor([central, test_mass]).repeat(len(r), 1), "movable": torch.ones(len(r), 2)}
+    with torch.no_grad():
+        f = model.force(q, torch.zeros_like(q), ctx)[:, 1]  # [R, 3] on the test body
+    radial = -f[:, 0]
+    newton = central * test_mass / r ** 2
+    rel = (radial - newton).abs() / newton
+    return {"distance": r.tolist(), "learned_radial": radial.tolist(), "learned_tangential": f[:, 1:].norm(dim=-1).tolist(),
+            "newton": newton.tolist(), "relative_error": rel.tolist(), "central_mass": central, "test_mass": test_mass}

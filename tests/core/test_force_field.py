@@ -1,0 +1,43 @@
+import pytest
+import torch
+
+from nff_vision.config import apply_overrides, from_dict
+from nff_vision.core.force_field import DeepONetField
+from nff_vision.core.integrate import IntegratorConfig
+from nff_vision.domains.nbody.model import NBodyNFFConfig
+
+
+def test_pair_gather_equals_a_loop_over_pairs():
+    torch.manual_seed(0)
+    B, N, Fb, Fp = 3, 4, 2, 5
+    field = DeepONetField(Fb, Fp, 3, hidden=16, layers=3)
+    src, pair = torch.randn(B, N, Fb), torch.randn(B, N, N, Fp)
+    mask = torch.rand(B, N, N) > 0.4
+    got = field(src, pair, mask)
+    for b in range(B):
+        for q in range(N):
+            acc = torch.zeros(16)
+            for s in range(N):
+                if mask[b, q, s]:
+                    acc += field.branch(src[b, s]) * field.trunk(pair[b, q, s])
+            assert torch.allclose(got[b, q], field.out(acc), atol=1e-5)
+
+
+def test_branch_runs_once_per_object_and_trunk_once_per_pair():
+    field = DeepONetField(1, 4, 3, hidden=8)
+    seen = {}
+    field.branch.register_forward_hook(lambda m, i, o: seen.__setitem__("branch", i[0].shape[:-1].numel()))
+    field.trunk.register_forward_hook(lambda m, i, o: seen.__setitem__("trunk", i[0].shape[0]))
+    mask = torch.ones(2, 5, 5, dtype=torch.bool) & ~torch.eye(5, dtype=torch.bool)
+    field(torch.randn(2, 5, 1), torch.randn(2, 5, 5, 4), mask)
+    assert seen == {"branch": 10, "trunk": 40}
+
+
+def test_configs_fail_loudly_on_unknown_keys():
+    with pytest.raises(KeyError, match="hiden"):
+        from_dict(NBodyNFFConfig, {"hiden": 3})
+    cfg = from_dict(NBodyNFFConfig, {"integrator": {"method": "rk4", "step_size": 0.1}})
+    assert isinstance(cfg.integrator, IntegratorConfig) and cfg.integrator.method == "rk4"
+    assert apply_overrides(cfg, ["integrator.step_size=0.05", "hidden=32"]).hidden == 32
+    with pytest.raises(KeyError, match="stepsize"):
+        apply_overrides(cfg, ["integrator.stepsize=0.05"])

@@ -1,0 +1,70 @@
+import math
+
+import pytest
+import torch
+
+from nff_vision.core.integrate import FIXED_GRID, IntegratorConfig, odeint
+
+
+
+@pytest.fixture(autouse=True)
+def float64():
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(old)
+
+
+def oscillator(t, y):
+    """x'' = -x: x = cos t, v = -sin t from (1, 0)."""
+    x, v = y
+    return v, -x
+
+
+def final_error(method: str, h: float) -> float:
+    t = torch.tensor([0.0, 2.0])
+    (x, v), _ = odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), t, method, h)
+    return math.hypot(float(x[-1]) - math.cos(2.0), float(v[-1]) + math.sin(2.0))
+
+
+@pytest.mark.parametrize("method,order", [(m, tb.order) for m, tb in FIXED_GRID.items()] + [("verlet", 2)])
+def test_fixed_grid_methods_converge_at_their_order(method, order):
+    e1, e2 = final_error(method, 0.02), final_error(method, 0.01)
+    observed = math.log2(e1 / e2)
+    assert abs(observed - order) < 0.25, f"{method}: observed order {observed:.2f}, expected {order}"
+
+
+def test_adaptive_meets_tolerance_and_counts_evaluations():
+    t = torch.linspace(0, 2.0, 5)
+    (x, v), nfe = odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), t, "adaptive", tol=1e-9)
+    assert torch.allclose(x, torch.cos(t), atol=1e-7)
+    (_, _), nfe_loose = odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), t, "adaptive", tol=1e-4)
+    assert 0 < nfe_loose < nfe
+
+
+@pytest.mark.parametrize("method", ["euler", "rk4", "verlet"])
+def test_backward_integration_returns_to_start(method):
+    t = torch.linspace(0, 3.0, 31)
+    y0 = (torch.tensor([1.0, 0.3]), torch.tensor([0.0, -0.5]))
+    (x, v), _ = odeint(oscillator, y0, t, method, 1e-3)
+    (xb, vb), _ = odeint(oscillator, (x[-1], v[-1]), t.flip(0), method, 1e-3)
+    tol = 1e-2 if method == "euler" else 1e-9
+    assert torch.allclose(xb[-1], y0[0], atol=tol) and torch.allclose(vb[-1], y0[1], atol=tol)
+    assert torch.allclose(xb.flip(0), x, atol=tol)  # the same path, walked back
+
+
+def test_substeps_hit_output_times_exactly():
+    # x' = 1 from 0: every output time is reached exactly whatever the step size
+    t = torch.tensor([0.0, 0.1, 0.25, 0.7])
+    (x,), nfe = odeint(lambda t, y: (torch.ones_like(y[0]),), (torch.tensor(0.0),), t, "euler", 0.03)
+    assert torch.allclose(x, t)
+    assert nfe == 4 + 5 + 15  # ceil(0.1/0.03), ceil(0.15/0.03), ceil(0.45/0.03)
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="unknown integration method 'rk5'"):
+        IntegratorConfig(method="rk5")
+    with pytest.raises(ValueError, match="strictly"):
+        odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), torch.tensor([0.0, 1.0, 0.5]), "euler", 0.1)
+    with pytest.raises(ValueError, match="step_size"):
+        odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), torch.tensor([0.0, 1.0]), "rk4")

@@ -1,0 +1,88 @@
+import json
+
+import torch
+
+from nff_vision.cli.main import main
+from nff_vision.core.checkpoint import load_model, read_checkpoint
+from nff_vision.core.metrics import trajectory_metrics
+from nff_vision.core.registry import create_model
+from nff_vision.core.train import TrainConfig, fit
+from nff_vision.domains.nbody.api import ExperimentConfig, backward_plan, evaluate, newton_field, train
+from nff_vision.domains.nbody.data import load_trajectories
+
+from .conftest import SMALL_MODEL
+
+
+def constant_velocity(traj, frames):
+    t = traj.times(frames)[None, :, None, None]
+    return traj.q[:, :1] + t * traj.qd[:, :1]
+
+
+def test_short_training_beats_constant_velocity_on_held_out(trained, nbody_data):
+    model = load_model(trained)
+    within = load_trajectories(nbody_data / "within.npz").truncate(50)
+    with torch.no_grad():
+        pred = model.simulate(within)[0]
+    nff = trajectory_metrics(pred, within.q, within.valid, within.length)["rmse"].mean()
+    cv = trajectory_metrics(constant_velocity(within, 50), within.q, within.valid, within.length)["rmse"].mean()
+    assert nff < 0.5 * cv, (float(nff), float(cv))
+
+
+def test_learned_force_points_toward_the_central_mass(trained):
+    res = newton_field(trained, central=5.0, test_mass=0.075, distances=torch.linspace(1.0, 3.0, 9))
+    assert min(res["learned_radial"]) > 0  # attractive everywhere on the training radii
+    assert all(rad > tan for rad, tan in zip(res["learned_radial"], res["learned_tangential"]))
+    assert res["learned_radial"][0] > res["learned_radial"][-1]  # weaker farther out
+
+
+def test_backward_planning_recovers_initial_states(trained, nbody_data):
+    model = load_model(trained)
+    within = load_trajectories(nbody_data / "within.npz").truncate(50)
+    with torch.no_grad():
+        q, qd = model.simulate(within)  # the model's own forward rollout...
+    own = type(within)(q, qd, within.length, within.valid, within.dt, within.ctx)
+    q0, qd0 = backward_plan(model, own, 49)  # ...walked back returns to its start
+    assert torch.allclose(q0, within.q[:, 0], atol=1e-3) and torch.allclose(qd0, within.qd[:, 0], atol=1e-3)
+
+
+def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
+    tr = load_trajectories(nbody_data / "train.npz")
+    val = load_trajectories(nbody_data / "val.npz")
+    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1)
+
+    def model():
+        torch.manual_seed(0)
+        return create_model("nbody_nff", {**SMALL_MODEL, "hidden": 16})
+
+    full = model()
+    fit(full, tr, cfg, tmp_path / "full", val=val, progress=False)
+    part = model()
+    fit(part, tr, cfg, tmp_path / "part", val=val, progress=False, until=2)  # "killed" after epoch 2
+    assert read_checkpoint(tmp_path / "part" / "last.pt")["epoch"] == 2
+    torch.manual_seed(123)  # a resumed run must not depend on the global RNG
+    resumed = model()
+    hist = fit(resumed, tr, cfg, tmp_path / "part", val=val, progress=False)
+    assert hist["epoch"] == [1, 2, 3, 4]
+    for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
+        assert torch.allclose(a, b, atol=1e-6), k
+
+
+def test_cli_evaluate_writes_json(trained, nbody_data, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert main(["nbody", "evaluate", "--ckpt", str(trained), "--data", str(nbody_data), "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res) == {"within_T", "within_3T", "cross_3T"}
+    for k in ("rmse", "rmse_sem", "fpe", "pce", "r"):
+        assert k in res["within_T"]
+    assert "rmse" in capsys.readouterr().out
+    assert res["within_T"]["rmse"] == evaluate(trained, nbody_data)["within_T"]["rmse"]
+
+
+def test_cli_reports_bad_input_clearly(tmp_path, capsys):
+    bad = tmp_path / "data"
+    bad.mkdir()
+    (bad / "train.npz").write_bytes(b"garbage")
+    assert main(["nbody", "train", "--data", str(bad), "--out", str(tmp_path / "r"), "--set", "train.epochs=1"]) == 2
+    assert "train.npz" in capsys.readouterr().err
+    assert main(["nbody", "train", "--data", str(bad), "--set", "train.epoch=1"]) == 2
+    assert "epoch" in capsys.readouterr().err
