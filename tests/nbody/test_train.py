@@ -7,7 +7,7 @@ from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.core.metrics import trajectory_metrics
 from nff_vision.core.registry import create_model
 from nff_vision.core.train import TrainConfig, fit
-from nff_vision.domains.nbody.api import ExperimentConfig, backward_plan, evaluate, newton_field, train
+from nff_vision.domains.nbody.api import ExperimentConfig, backward_plan, evaluate, gradient_plan, newton_field, train
 from nff_vision.domains.nbody.data import load_trajectories
 
 from .conftest import SMALL_MODEL
@@ -43,6 +43,21 @@ def test_backward_planning_recovers_initial_states(trained, nbody_data):
     own = type(within)(q, qd, within.length, within.valid, within.dt, within.ctx)
     q0, qd0 = backward_plan(model, own, 49)  # ...walked back returns to its start
     assert torch.allclose(q0, within.q[:, 0], atol=1e-3) and torch.allclose(qd0, within.qd[:, 0], atol=1e-3)
+
+
+def test_gradient_planner_moves_the_rollout_onto_the_target(trained, nbody_data):
+    model = load_model(trained).requires_grad_(False)
+    within = load_trajectories(nbody_data / "within.npz").select(slice(0, 6)).truncate(20)
+
+    def final_error(q0, qd0):
+        with torch.no_grad():
+            q, qd = model.rollout(q0, qd0, within.ctx, within.times(20))
+        return float(((q[:, -1] - within.q[:, 19]) ** 2).sum() + ((qd[:, -1] - within.qd[:, 19]) ** 2).sum())
+
+    start = final_error(within.q[:, 19], within.qd[:, 19])  # the planner's initial guess
+    q0, qd0 = gradient_plan(model, within, 19, iters=30, lr=0.05, chunk=4)
+    assert q0.shape == within.q[:, 0].shape
+    assert final_error(q0, qd0) < 0.5 * start
 
 
 def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):

@@ -96,11 +96,17 @@ def backward_plan(model, traj, target_frame: int) -> tuple[torch.Tensor, torch.T
     return q[:, -1], qd[:, -1]
 
 
-def gradient_plan(model, traj, target_frame: int, iters: int = 100, lr: float = 0.1) -> tuple[torch.Tensor, torch.Tensor]:
+def gradient_plan(model, traj, target_frame: int, iters: int = 100, lr: float = 0.1,
+                  chunk: int = 50) -> tuple[torch.Tensor, torch.Tensor]:
     """Optimises the initial state with Adam so that the forward rollout hits the target (baselines' planner).
 
-    Starts from the target state itself; the loss is the MSE of the state at ``target_frame``.
+    Starts from the target state itself; the loss is the MSE of the state at ``target_frame``. Scenarios
+    are independent, so they are optimised ``chunk`` at a time to bound the memory of backpropagation.
     """
+    if len(traj) > chunk:
+        parts = [gradient_plan(model, traj.select(slice(i, i + chunk)), target_frame, iters, lr, chunk)
+                 for i in range(0, len(traj), chunk)]
+        return torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
     q0 = traj.q[:, target_frame].clone().requires_grad_(True)
     qd0 = traj.qd[:, target_frame].clone().requires_grad_(True)
     opt = torch.optim.Adam([q0, qd0], lr=lr)
@@ -118,7 +124,7 @@ def gradient_plan(model, traj, target_frame: int, iters: int = 100, lr: float = 
 def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int = 49, n: int = 200,
          method: str = "backward", iters: int = 100, lr: float = 0.1, device: str = "cpu") -> dict[str, dict[str, float]]:
     """Initial-condition recovery for ``n`` scenarios per split: MSE over positions and velocities, wall time."""
-    model = load_model(ckpt, device)
+    model = load_model(ckpt, device).requires_grad_(False)  # planners differentiate states, not weights
     out = {}
     for split in ("within", "cross"):
         path = Path(data_dir) / f"{split}.npz"

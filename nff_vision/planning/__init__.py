@@ -1,0 +1,1 @@
+"""Planning: evaluation protocols and planners shared by the domains."""

@@ -1,0 +1,60 @@
+"""PHYRE's evaluation protocol in the main interpreter: attempts per task and AUCCESS.
+
+Equal to ``phyre.Evaluator`` (checked against it through the bridge in the tests): invalid actions use no
+attempt, at most ``MAX_TEST_ATTEMPTS`` valid attempts per task, and
+
+    AUCCESS = sum_k w_k s_k / sum_k w_k,  w_k = ln(k + 1) - ln(k),  k = 1..100,
+
+with s_k the fraction of tasks solved within their first k valid attempts.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+MAX_TEST_ATTEMPTS = 100
+SOLVED, INVALID, NOT_SOLVED = 1, 0, -1
+
+
+def is_solved(status: int) -> bool:
+    return int(status) > 0  # SOLVED, STABLY_SOLVED and UNSTABLY_SOLVED are positive
+
+
+def is_invalid(status: int) -> bool:
+    return int(status) == INVALID
+
+
+class Evaluator:
+    """Logs attempts on ``task_ids`` and computes AUCCESS."""
+
+    def __init__(self, task_ids: Sequence[str]):
+        self.task_ids = tuple(task_ids)
+        self.attempts = [0] * len(self.task_ids)
+        self.solved_at: list[int | None] = [None] * len(self.task_ids)
+
+    def maybe_log_attempt(self, task_index: int, status: int) -> bool:
+        """Logs a valid attempt; returns False for an invalid one. Raises past 100 valid attempts."""
+        if is_invalid(status):
+            return False
+        if self.attempts[task_index] >= MAX_TEST_ATTEMPTS:
+            raise ValueError(f"task {self.task_ids[task_index]} (index {task_index}) already has "
+                             f"{MAX_TEST_ATTEMPTS} valid attempts")
+        self.attempts[task_index] += 1
+        if self.solved_at[task_index] is None and is_solved(status):
+            self.solved_at[task_index] = self.attempts[task_index]
+        return True
+
+    def done(self, task_index: int) -> bool:
+        """Solved, or out of attempts: nothing more to submit for this task."""
+        return self.solved_at[task_index] is not None or self.attempts[task_index] >= MAX_TEST_ATTEMPTS
+
+    def solved_within(self, k: int) -> float:
+        return sum(s is not None and s <= k for s in self.solved_at) / max(len(self.task_ids), 1)
+
+    def get_auccess(self, attempts: int = MAX_TEST_ATTEMPTS) -> float:
+        num = den = 0.0
+        for k in range(1, attempts + 1):
+            w = math.log(k + 1) - math.log(k)
+            num += w * self.solved_within(k)
+            den += w
+        return num / den

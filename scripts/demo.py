@@ -1,0 +1,64 @@
+"""The main job on its small default: data -> train -> evaluate -> plan -> pictures (N-body, REBOUND).
+
+    make demo              # or: .venv/bin/python scripts/demo.py [--scale 0.25] [--epochs 150] [--out out/demo]
+
+Generates a quarter-size N-body set with the real REBOUND simulator, trains the NFF with the default
+config (models/nbody/config.json) for a few minutes, then writes the Table 1 metrics, initial-state
+recovery by backward integration, the learned-vs-Newton force plot and true-vs-predicted orbits.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import torch
+
+from nff_vision.cli.common import report
+from nff_vision.core.checkpoint import load_model
+from nff_vision.domains.nbody import api
+from nff_vision.domains.nbody.data import load_trajectories
+from nff_vision.domains.nbody.generate import generate
+from nff_vision.domains.nbody.plots import plot_field, plot_rollouts
+from nff_vision.io import write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scale", type=float, default=0.25, help="fraction of the paper's N-body set sizes")
+    ap.add_argument("--epochs", type=int, default=150)
+    ap.add_argument("--out", default="out/demo")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    data, run = out / "data", out / "run"
+    t0 = time.perf_counter()
+    print(f"[1/5] generating N-body data with REBOUND (scale {a.scale}) -> {data}")
+    generate(data, workers=2, scale=a.scale)
+    print(f"[2/5] training the NFF for {a.epochs} epochs -> {run}")
+    exp, _ = api.load_experiment(ROOT / "models/nbody/config.json")
+    exp = dataclasses.replace(exp, train=dataclasses.replace(exp.train, epochs=a.epochs, batch_size=512,
+                                                             checkpoint_every=25, max_minutes=0.0))
+    ckpt = api.train(data, run, exp)
+    print("[3/5] evaluating (Table 1 columns)")
+    report(api.evaluate(ckpt, data), str(out / "metrics.json"), ("rmse", "fpe", "pce", "r"))
+    print("[4/5] planning: initial states from the state at step 50 by backward integration")
+    report(api.plan(ckpt, data), str(out / "plan.json"), ("mse", "wall_s"))
+    print("[5/5] pictures")
+    field = api.newton_field(ckpt)
+    plot_field(field, out / "field.png")
+    write_json(out / "field.json", field)
+    model = load_model(ckpt)
+    within = load_trajectories(data / "within.npz").select(slice(0, 200, 50))
+    with torch.no_grad():
+        pred = model.simulate(within)[0]
+    plot_rollouts(within.q, pred, within.valid, out / "rollouts.png", title="within [0,3T]: truth (solid) vs NFF (dashed)")
+    print(f"\ndone in {time.perf_counter() - t0:.0f} s. Outputs in {out}/:")
+    for name in ("metrics.json", "plan.json", "field.png", "field.json", "rollouts.png", "run/model.pt"):
+        print(f"  {out / name}")
+
+
+if __name__ == "__main__":
+    main()

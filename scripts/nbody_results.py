@@ -1,0 +1,167 @@
+"""Regenerates the N-body section of docs/RESULTS.md from a checkpoint: nothing is typed in by hand.
+
+    .venv/bin/python scripts/nbody_results.py --ckpt models/nbody/nff.pt --data data/nbody [--gradient]
+
+Runs the Table 1 evaluation, backward planning (and, with --gradient, the gradient-optimisation planner)
+and the force-field probe, keeps their JSON under out/results/nbody/, and rewrites the text between the
+``<!-- nbody:begin -->`` and ``<!-- nbody:end -->`` markers of docs/RESULTS.md.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import platform
+import re
+from pathlib import Path
+
+import torch
+
+from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.domains.nbody import api
+from nff_vision.domains.nbody.plots import plot_field
+from nff_vision.io import atomic_path, write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_T1 = {  # Table 1, NFF column: (within [0,T], within [0,3T], cross [0,3T])
+    "rmse": (0.097, 0.525, 1.226), "fpe": (0.104, 0.592, 1.418), "pce": (0.007, 0.021, 0.035), "r": (0.996, 0.949, 0.803)}
+PAPER_PLAN = {"within": 0.067, "cross": 0.140}  # Table 3, NFF
+PAPER_PLAN_S = {"within": 1.717, "cross": 1.716}  # Table A3, NFF backward integration (GPU)
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def fmt(res: dict, key: str) -> str:
+    return f"{res[key]:.3f} ± {res[key + '_sem']:.3f}"
+
+
+def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str:
+    ck = read_checkpoint(ckpt_path)
+    meta, tc = ck.get("meta", {}), ck.get("train_config", {})
+    integ = ck["model_config"]["integrator"]
+    epochs = ck.get("history", {}).get("epoch", [0])[-1]
+    today = datetime.date.today().isoformat()
+    machine = f"{cpu_name()}, {torch.get_num_threads()} threads, no GPU"
+    lines = [
+        f"Produced {today} on {machine} by `{cmd}`",
+        f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
+        f"{integ['method']} step {integ['step_size']}, {epochs} epochs of batch {tc.get('batch_size')}, "
+        f"trained in {meta.get('wall_s', float('nan')) / 60:.1f} min on {meta.get('n_train', '?')} trajectories).",
+        "",
+        "**Table 1, N-body (ours vs the paper's NFF)** — mean ± SEM over trajectories, positions only:",
+        "",
+        "| metric | within [0,T] | paper | within [0,3T] | paper | cross [0,3T] | paper |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for k in ("rmse", "fpe", "pce", "r"):
+        row = [k.upper()]
+        for i, s in enumerate(("within_T", "within_3T", "cross_3T")):
+            row += [fmt(ev[s], k), f"{PAPER_T1[k][i]:.3f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    lines += ["", "**Table 3 / A3, initial-state recovery from the state at step 50** (MSE over positions and "
+              "velocities of every body; wall time for all scenarios in one batch on this CPU):", "",
+              "| planner | scenarios | within MSE | paper | within s | paper s (GPU) | cross MSE | paper | cross s |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for method, res in plans.items():
+        w, c = res["within"], res["cross"]
+        pw = f"{PAPER_PLAN['within']:.3f}" if method == "backward" else "—"
+        pc = f"{PAPER_PLAN['cross']:.3f}" if method == "backward" else "—"
+        ps = f"{PAPER_PLAN_S['within']:.2f}" if method == "backward" else "—"
+        lines.append(f"| NFF {method} | {w['n']} | {fmt(w, 'mse')} | {pw} | {w['wall_s']:.2f} | {ps} | "
+                     f"{fmt(c, 'mse')} | {pc} | {c['wall_s']:.2f} |")
+    inside = sorted(e for d, e in zip(field["distance"], field["relative_error"]) if 1 <= d <= 3)
+    outside = sorted(e for d, e in zip(field["distance"], field["relative_error"]) if d > 3)
+    lines += ["", f"**Learned force vs Newton** (test mass {field['test_mass']} around central mass "
+              f"{field['central_mass']}; `out/results/nbody/field.png`): median relative error "
+              f"{inside[len(inside) // 2]:.3f} for r in [1, 3] (training radii), "
+              f"{outside[len(outside) // 2]:.3f} for r in (3, 6] (extrapolation)."]
+    return "\n".join(lines)
+
+
+def peak_rss_gib(time_log: str | None) -> float | None:
+    """Peak resident memory from a ``/usr/bin/time -v`` log, in GiB."""
+    if not time_log or not Path(time_log).exists():
+        return None
+    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", Path(time_log).read_text())
+    return int(m[1]) / 2 ** 20 if m else None
+
+
+def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str, rss: float | None) -> str:
+    ck = read_checkpoint(ckpt_path)
+    meta, tc, mc = ck.get("meta", {}), ck.get("train_config", {}), ck["model_config"]
+    hist = ck.get("history", {})
+    rows = "\n".join(f"| {s} | {fmt(ev[s], 'rmse')} | {fmt(ev[s], 'fpe')} | {fmt(ev[s], 'r')} |"
+                      for s in ("within_T", "within_3T", "cross_3T"))
+    return f"""# Model card: N-body Neural Force Field (`models/nbody/nff.pt`)
+
+- **What it is**: `nbody_nff` — pairwise DeepONet force (branch: source mass; trunk: receiver mass and
+  relative position; hidden {mc['hidden']}, {mc['layers']} layers each) divided by the explicit mass and
+  integrated with {mc['integrator']['method']} at step {mc['integrator']['step_size']} (frames are 0.1 apart).
+- **Data**: the paper's N-body training split, generated here with REBOUND (ias15, G = 1):
+  {meta.get('n_train', '?')} trajectories of 50 frames (50 each of 2-/3-body planetary/cometary), cut into
+  every 5-frame segment; validation split of its own seed. `nff nbody generate --out data/nbody`.
+- **Training**: `{train_cmd}` — {hist.get('epoch', [0])[-1]} epochs, batch {tc.get('batch_size')} segments,
+  Adam lr {tc.get('lr')} cosine to {tc.get('lr_min')}, weight decay {tc.get('weight_decay')},
+  grad clip {tc.get('grad_clip')}, bf16 matmuls {tc.get('autocast_bf16')}, seed {tc.get('seed')};
+  {meta.get('wall_s', float('nan')) / 60:.1f} min on 2 CPU cores{'' if rss is None else f', peak memory {rss:.2f} GiB'}.
+- **Metrics** (`{cmd}`; positions, mean ± SEM over 200 trajectories; see docs/RESULTS.md for the paper's):
+
+| setting | RMSE | FPE | R |
+| --- | --- | --- | --- |
+{rows}
+
+- Backward planning MSE (200 scenarios): within {fmt(plans['backward']['within'], 'mse')},
+  cross {fmt(plans['backward']['cross'], 'mse')}.
+- **Limits**: trained on radii 1–3 and 1–2 orbiting bodies; close encounters between orbiting bodies are
+  chaotic and dominate the mean errors on 150-frame rollouts (the true force integrated by a fixed-step
+  solver has the same problem).
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ckpt", default="models/nbody/nff.pt")
+    ap.add_argument("--data", default="data/nbody")
+    ap.add_argument("--gradient", action="store_true", help="also run the gradient-optimisation planner")
+    ap.add_argument("--out", default="out/results/nbody")
+    ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
+    ap.add_argument("--card", default=None, help="also write this model card (e.g. models/nbody/README.md)")
+    ap.add_argument("--train-log", default=None, help="/usr/bin/time -v log of the training run (peak memory)")
+    ap.add_argument("--train-cmd", default="nff nbody train --config models/nbody/config.json --out runs/nbody")
+    a = ap.parse_args()
+    out = Path(a.out)
+    ev = api.evaluate(a.ckpt, a.data)
+    write_json(out / "evaluate.json", ev)
+    plans = {"backward": api.plan(a.ckpt, a.data, method="backward")}
+    if a.gradient:
+        plans["gradient"] = api.plan(a.ckpt, a.data, method="gradient")
+    write_json(out / "plan.json", plans)
+    field = api.newton_field(a.ckpt)
+    write_json(out / "field.json", field)
+    plot_field(field, out / "field.png")
+    cmd = "python scripts/nbody_results.py " + " ".join(
+        f"--{k} {v}" for k, v in (("ckpt", a.ckpt), ("data", a.data))) + (" --gradient" if a.gradient else "")
+    block = render(Path(a.ckpt), ev, plans, field, cmd)
+    print(block)
+    text = Path(a.results).read_text()
+    new = re.sub(r"(<!-- nbody:begin -->\n).*?(\n<!-- nbody:end -->)", lambda m: m[1] + block + m[2], text, flags=re.S)
+    if new == text and "<!-- nbody:begin -->" not in text:
+        raise SystemExit(f"{a.results} has no <!-- nbody:begin --> marker")
+    with atomic_path(a.results) as tmp:
+        tmp.write_text(new)
+    print(f"updated {a.results}")
+    if a.card:
+        with atomic_path(a.card) as tmp:
+            tmp.write_text(model_card(Path(a.ckpt), ev, plans, cmd, a.train_cmd, peak_rss_gib(a.train_log)))
+        print(f"wrote {a.card}")
+
+
+if __name__ == "__main__":
+    main()

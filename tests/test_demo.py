@@ -1,0 +1,23 @@
+"""The main job end to end (real REBOUND, real training), at a size CI affords."""
+import json
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_demo_runs_end_to_end(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["demo.py", "--scale", "0.05", "--epochs", "4", "--out", str(tmp_path)])
+    runpy.run_path(str(ROOT / "scripts/demo.py"), run_name="__main__")
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert {"within_T", "within_3T", "cross_3T"} <= set(metrics)
+    assert metrics["within_T"]["n"] == 10 and metrics["within_T"]["rmse"] > 0
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert plan["within"]["method"] == "backward" and plan["within"]["mse"] >= 0
+    for png in ("field.png", "rollouts.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "Outputs in" in capsys.readouterr().out
