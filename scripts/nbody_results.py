@@ -65,16 +65,17 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
         for i, s in enumerate(("within_T", "within_3T", "cross_3T")):
             row += [fmt(ev[s], k), f"{PAPER_T1[k][i]:.3f}"]
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "**Table 3 / A3, initial-state recovery from the state at step 50** (MSE over positions and "
+    lines.append("| RMSE median | " + " | ".join(f"{ev[s]['rmse_median']:.3f} | —" for s in ("within_T", "within_3T", "cross_3T")) + " |")
+    lines += ["", "**Table 3 / A3, initial-state recovery from the state after 50 steps** (MSE over positions and "
               "velocities of every body; wall time for all scenarios in one batch on this CPU):", "",
-              "| planner | scenarios | within MSE | paper | within s | paper s (GPU) | cross MSE | paper | cross s |",
+              "| planner | scenarios (within / cross) | within MSE | paper | within s | paper s (GPU) | cross MSE | paper | cross s |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for method, res in plans.items():
         w, c = res["within"], res["cross"]
         pw = f"{PAPER_PLAN['within']:.3f}" if method == "backward" else "—"
         pc = f"{PAPER_PLAN['cross']:.3f}" if method == "backward" else "—"
         ps = f"{PAPER_PLAN_S['within']:.2f}" if method == "backward" else "—"
-        lines.append(f"| NFF {method} | {w['n']} | {fmt(w, 'mse')} | {pw} | {w['wall_s']:.2f} | {ps} | "
+        lines.append(f"| NFF {method} | {w['n']} / {c['n']} | {fmt(w, 'mse')} | {pw} | {w['wall_s']:.2f} | {ps} | "
                      f"{fmt(c, 'mse')} | {pc} | {c['wall_s']:.2f} |")
     inside = sorted(e for d, e in zip(field["distance"], field["relative_error"]) if 1 <= d <= 3)
     outside = sorted(e for d, e in zip(field["distance"], field["relative_error"]) if d > 3)
@@ -121,7 +122,8 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
   cross {fmt(plans['backward']['cross'], 'mse')}.
 - **Limits**: trained on radii 1–3 and 1–2 orbiting bodies; close encounters between orbiting bodies are
   chaotic and dominate the mean errors on 150-frame rollouts (the true force integrated by a fixed-step
-  solver has the same problem).
+  solver has the same problem). Long-horizon and cross errors are still far above the paper's; see
+  docs/RESULTS.md ("Reading the N-body numbers").
 """
 
 
@@ -130,6 +132,7 @@ def main() -> None:
     ap.add_argument("--ckpt", default="models/nbody/nff.pt")
     ap.add_argument("--data", default="data/nbody")
     ap.add_argument("--gradient", action="store_true", help="also run the gradient-optimisation planner")
+    ap.add_argument("--gradient-cross-n", type=int, default=40, help="cross scenarios for the gradient planner")
     ap.add_argument("--out", default="out/results/nbody")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
     ap.add_argument("--card", default=None, help="also write this model card (e.g. models/nbody/README.md)")
@@ -140,14 +143,15 @@ def main() -> None:
     ev = api.evaluate(a.ckpt, a.data)
     write_json(out / "evaluate.json", ev)
     plans = {"backward": api.plan(a.ckpt, a.data, method="backward")}
-    if a.gradient:
-        plans["gradient"] = api.plan(a.ckpt, a.data, method="gradient")
+    if a.gradient:  # Adam on the initial state, 100 iterations: far costlier, so cross uses fewer scenarios
+        plans["gradient"] = {**api.plan(a.ckpt, a.data, method="gradient", splits=("within",)),
+                             **api.plan(a.ckpt, a.data, method="gradient", n=a.gradient_cross_n, splits=("cross",))}
     write_json(out / "plan.json", plans)
     field = api.newton_field(a.ckpt)
     write_json(out / "field.json", field)
     plot_field(field, out / "field.png")
-    cmd = "python scripts/nbody_results.py " + " ".join(
-        f"--{k} {v}" for k, v in (("ckpt", a.ckpt), ("data", a.data))) + (" --gradient" if a.gradient else "")
+    cmd = f"python scripts/nbody_results.py --ckpt {a.ckpt} --data {a.data}" + (
+        f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "")
     block = render(Path(a.ckpt), ev, plans, field, cmd)
     print(block)
     text = Path(a.results).read_text()

@@ -33,11 +33,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--json", default=None)
     e.set_defaults(func=_evaluate)
 
-    pl = v.add_parser("plan", help="recover initial states from the state at a target frame")
+    pl = v.add_parser("plan", help="recover the initial state from the state after 50 steps (Table 3)")
     pl.add_argument("--ckpt", default="models/nbody/nff.pt")
     pl.add_argument("--data", default="data/nbody")
     pl.add_argument("--method", choices=["backward", "gradient"], default="backward")
-    pl.add_argument("--target-frame", type=int, default=49)
+    pl.add_argument("--target-frame", type=int, default=50, help="frame of the target state (50 = after 50 steps)")
     pl.add_argument("--n", type=int, default=200)
     pl.add_argument("--iters", type=int, default=100)
     pl.add_argument("--lr", type=float, default=0.1)
@@ -63,7 +63,7 @@ def _generate(a: argparse.Namespace) -> None:
 def _train(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import load_experiment, train
 
-    exp, _ = load_experiment(a.config, a.set)
+    exp = load_experiment(a.config, a.set)
     print(f"wrote {train(a.data, a.out, exp, device=a.device)}")
 
 

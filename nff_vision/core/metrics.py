@@ -8,7 +8,8 @@ For a trajectory with valid objects n in V and valid frames t < L (positions z i
 - ``r``:    Pearson correlation between z_hat and z over the entries (t<L, n in V, d) of that trajectory
 
 ``summarize`` reports mean and standard error of the mean (ddof=1) over trajectories, as ``name`` and
-``name_sem``. Padding never enters a sum or a denominator.
+``name_sem`` (the paper's statistics), plus ``name_median``: chaotic close encounters make a few N-body
+trajectories dominate the means. Padding never enters a sum or a denominator.
 """
 from __future__ import annotations
 
@@ -82,9 +83,11 @@ def mean_sem(values: torch.Tensor) -> tuple[float, float]:
 
 
 def summarize(per_traj: dict[str, torch.Tensor]) -> dict[str, float]:
-    """``{name: mean, name_sem: sem}`` for every metric, plus ``n`` trajectories."""
+    """``{name: mean, name_sem: sem, name_median: median}`` for every metric, plus ``n`` trajectories."""
     out: dict[str, float] = {}
     for name, vals in per_traj.items():
         out[name], out[f"{name}_sem"] = mean_sem(vals)
+        finite = vals[torch.isfinite(vals)]
+        out[f"{name}_median"] = float(finite.median()) if finite.numel() else math.nan
     out["n"] = int(next(iter(per_traj.values())).numel())
     return out

@@ -27,7 +27,7 @@ class ExperimentConfig:
     train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
 
 
-def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> tuple[ExperimentConfig, Any]:
+def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> ExperimentConfig:
     """Reads an experiment JSON (unknown keys fail) and applies ``train.x=...`` / ``model.x=...`` overrides."""
     exp = ExperimentConfig()
     if path is not None:
@@ -39,8 +39,7 @@ def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -
     if bad:
         raise ValueError(f"overrides must start with 'model.' or 'train.': {bad}")
     mcfg = apply_overrides(mcfg, mo)
-    exp = dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to))
-    return exp, mcfg
+    return dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to))
 
 
 def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,
@@ -90,7 +89,7 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int 
 
 def backward_plan(model, traj, target_frame: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Integrates the true state at ``target_frame`` back to t = 0; returns recovered ``q0, qd0`` ``[B, N, 3]``."""
-    times = torch.arange(target_frame, -1, -1, dtype=traj.q.dtype) * traj.dt  # decreasing
+    times = torch.arange(target_frame, -1, -1, dtype=traj.q.dtype, device=traj.q.device) * traj.dt  # decreasing
     with torch.no_grad():
         q, qd = model.rollout(traj.q[:, target_frame], traj.qd[:, target_frame], traj.ctx, times)
     return q[:, -1], qd[:, -1]
@@ -121,12 +120,13 @@ def gradient_plan(model, traj, target_frame: int, iters: int = 100, lr: float = 
     return q0.detach(), qd0.detach()
 
 
-def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int = 49, n: int = 200,
-         method: str = "backward", iters: int = 100, lr: float = 0.1, device: str = "cpu") -> dict[str, dict[str, float]]:
+def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int = 50, n: int = 200,
+         method: str = "backward", iters: int = 100, lr: float = 0.1, device: str = "cpu",
+         splits: tuple[str, ...] = ("within", "cross")) -> dict[str, dict[str, float]]:
     """Initial-condition recovery for ``n`` scenarios per split: MSE over positions and velocities, wall time."""
     model = load_model(ckpt, device).requires_grad_(False)  # planners differentiate states, not weights
     out = {}
-    for split in ("within", "cross"):
+    for split in splits:
         path = Path(data_dir) / f"{split}.npz"
         if not path.exists():
             continue

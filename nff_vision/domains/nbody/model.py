@@ -45,3 +45,14 @@ class NBodyForce(nn.Module):
 @register_model("nbody_nff", NBodyNFFConfig)
 def build_nbody_nff(cfg: NBodyNFFConfig) -> LearnedSimulator:
     return LearnedSimulator(NBodyForce(cfg.hidden, cfg.layers), dims=3, integrator=cfg.integrator, mass="explicit")
+
+
+class NewtonForce(nn.Module):
+    """The exact law, ``F_q = sum_s G m_q m_s (x_s - x_q) / |x_s - x_q|^3`` (G = 1): an oracle for tests and plots."""
+
+    def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        m = ctx["mass"]
+        d = q[:, None, :, :] - q[:, :, None, :]  # [B, Nq, Ns, 3]: source minus query
+        r = d.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+        mask = interaction_mask(ctx["movable"] > 0)[..., None]
+        return (m[:, :, None, None] * m[:, None, :, None] * d / r ** 3 * mask).sum(2)
