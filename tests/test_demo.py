@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from nff_vision.domains.nbody.generate import SPLITS
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -15,7 +17,8 @@ def test_demo_runs_end_to_end(tmp_path, monkeypatch, capsys):
     runpy.run_path(str(ROOT / "scripts/demo.py"), run_name="__main__")
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert {"within_T", "within_3T", "cross_3T"} <= set(metrics)
-    assert metrics["within_T"]["n"] == 10 and metrics["within_T"]["rmse"] > 0
+    expected = sum(max(1, round(c.count * 0.05)) for c in SPLITS["within"])
+    assert metrics["within_T"]["n"] == expected and metrics["within_T"]["rmse"] > 0
     plan = json.loads((tmp_path / "plan.json").read_text())
     assert plan["within"]["method"] == "backward" and plan["within"]["mse"] >= 0
     for png in ("field.png", "rollouts.png"):

@@ -13,8 +13,8 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
         cells = []
         for k in keys:
             v, s = res.get(k), res.get(f"{k}_sem")
-            cells.append("-" if v is None else (f"{v:.4f} ± {s:.4f}" if s is not None else f"{v:.4f}"))
-        print(f"{name:<12}" + "".join(f"{c:>20}" for c in cells))
+            cells.append("-" if v is None else (f"{v:.4g} ± {s:.2g}" if s is not None else f"{v:.4g}"))
+        print(f"{name:<12}" + "".join(f" {c:>19}" for c in cells))
     if json_path:
         write_json(json_path, results)
         print(f"wrote {json_path}")

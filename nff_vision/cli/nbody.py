@@ -44,6 +44,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_plan)
 
+    r = v.add_parser("rollout", help="picture: true vs predicted orbits of one trajectory per system type")
+    r.add_argument("--ckpt", default="models/nbody/nff.pt")
+    r.add_argument("--data", default="data/nbody")
+    r.add_argument("--split", default="within")
+    r.add_argument("--frames", type=int, default=None, help="default: every frame of the split")
+    r.add_argument("--out", default="out/nbody_rollouts.png")
+    r.set_defaults(func=_rollout)
+
     f = v.add_parser("field", help="learned force around a central mass vs Newton's 1/r^2")
     f.add_argument("--ckpt", default="models/nbody/nff.pt")
     f.add_argument("--out", default="out/nbody_field.png")
@@ -77,6 +85,27 @@ def _plan(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import plan
 
     report(plan(a.ckpt, a.data, a.target_frame, a.n, a.method, a.iters, a.lr), a.json, ("mse", "wall_s"))
+
+
+def _rollout(a: argparse.Namespace) -> None:
+    import numpy as np
+    import torch
+
+    from ..core.checkpoint import load_model
+    from ..domains.nbody.data import load_trajectories
+    from ..domains.nbody.plots import plot_rollouts
+
+    traj = load_trajectories(f"{a.data}/{a.split}.npz")
+    cases = np.load(f"{a.data}/{a.split}.npz")["case"]
+    first = [int(np.flatnonzero(cases == c)[0]) for c in dict.fromkeys(cases.tolist())]  # one per case, in order
+    traj = traj.select(torch.tensor(first))
+    if a.frames:
+        traj = traj.truncate(a.frames)
+    with torch.no_grad():
+        pred = load_model(a.ckpt).simulate(traj)[0]
+    plot_rollouts(traj.q, pred, traj.valid, a.out,
+                  title=f"{a.split}, {traj.n_frames} frames: truth (solid) vs NFF (dashed); {', '.join(dict.fromkeys(cases.tolist()))}")
+    print(f"wrote {a.out}")
 
 
 def _field(a: argparse.Namespace) -> None:

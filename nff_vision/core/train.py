@@ -92,6 +92,9 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     last = out_dir / "last.pt"
     if resume and last.exists():
         ck = read_checkpoint(last)
+        if ck.get("train_config") != to_dict(cfg):
+            raise ValueError(f"{last} belongs to a run with another training config ({ck.get('train_config')}); "
+                             "resume it with that config, or train into a new --out directory")
         model.load_state_dict(ck["state_dict"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])

@@ -1,5 +1,6 @@
 import json
 
+import pytest
 import torch
 
 from nff_vision.cli.main import main
@@ -80,6 +81,8 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
     assert hist["epoch"] == [1, 2, 3, 4]
     for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
         assert torch.allclose(a, b, atol=1e-6), k
+    with pytest.raises(ValueError, match="another training config"):
+        fit(model(), tr, TrainConfig(epochs=8, batch_size=512), tmp_path / "part", progress=False)
 
 
 def test_cli_evaluate_writes_json(trained, nbody_data, tmp_path, capsys):
