@@ -104,3 +104,19 @@ def test_cli_reports_bad_input_clearly(tmp_path, capsys):
     assert "train.npz" in capsys.readouterr().err
     assert main(["nbody", "train", "--data", str(bad), "--set", "train.epoch=1"]) == 2
     assert "epoch" in capsys.readouterr().err
+
+
+def test_cli_plan_field_and_rollout_write_their_outputs(trained, nbody_data, tmp_path):
+    plan_json = tmp_path / "plan.json"
+    assert main(["nbody", "plan", "--ckpt", str(trained), "--data", str(nbody_data), "--n", "5",
+                 "--json", str(plan_json)]) == 0
+    plan = json.loads(plan_json.read_text())
+    assert plan["within"]["n"] == 5 and plan["within"]["mse"] >= 0 and plan["cross"]["method"] == "backward"
+    png = tmp_path / "field.png"
+    assert main(["nbody", "field", "--ckpt", str(trained), "--out", str(png)]) == 0
+    field = json.loads((tmp_path / "field.json").read_text())
+    assert len(field["distance"]) == len(field["relative_error"]) > 10
+    roll = tmp_path / "roll.png"
+    assert main(["nbody", "rollout", "--ckpt", str(trained), "--data", str(nbody_data), "--out", str(roll)]) == 0
+    for p in (png, roll):
+        assert p.read_bytes()[:4] == b"\x89PNG"
