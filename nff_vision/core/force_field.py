@@ -43,13 +43,18 @@ class DeepONetField(nn.Module):
         out_dim: force dimensions (e.g. 3 for 3-D force, 3 for 2-D force + torque).
         hidden: width of both networks and of the product space.
         layers: linear layers in each network (paper: 3).
+        antisymmetric: enforce Newton's third law, ``F_qs = -F_sq`` (pair forces are averaged with their
+            reverse, and ``b`` is dropped), so interactions conserve momentum exactly. Needs a symmetric
+            mask and pair features whose force is meaningful both ways. Off in the paper.
     """
 
-    def __init__(self, branch_in: int, trunk_in: int, out_dim: int, hidden: int = 256, layers: int = 3):
+    def __init__(self, branch_in: int, trunk_in: int, out_dim: int, hidden: int = 256, layers: int = 3,
+                 antisymmetric: bool = False):
         super().__init__()
         self.branch = mlp(branch_in, hidden, hidden, layers)
         self.trunk = mlp(trunk_in, hidden, hidden, layers)
-        self.out = nn.Linear(hidden, out_dim)  # W and b of eq. (1)
+        self.out = nn.Linear(hidden, out_dim, bias=not antisymmetric)  # W and b of eq. (1)
+        self.antisymmetric = antisymmetric
 
     def forward(self, source: torch.Tensor, pair: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Force on every query object.
@@ -67,5 +72,17 @@ class DeepONetField(nn.Module):
         b, q, s = gather_pairs(mask)
         trunk = self.trunk(pair[b, q, s])  # [P, H], once per interacting pair
         prod = (trunk * branch[b, s]).float()  # [P, H]; summed in fp32 even under autocast
+        if self.antisymmetric:
+            return self._antisymmetric_sum(prod, b, q, s, mask)
         summed = prod.new_zeros(B * N, prod.shape[-1]).index_add_(0, b * N + q, prod)
         return self.out(summed.view(B, N, -1))  # [B, N, out_dim]
+
+    def _antisymmetric_sum(self, prod, b, q, s, mask) -> torch.Tensor:
+        B, N = mask.shape[:2]
+        if not torch.equal(mask, mask.transpose(1, 2)):
+            raise ValueError("an antisymmetric force field needs a symmetric interaction mask")
+        index = torch.full(mask.shape, -1, dtype=torch.long, device=mask.device)
+        index[b, q, s] = torch.arange(len(b), device=mask.device)
+        f = self.out(prod.to(self.out.weight.dtype)).float()  # [P, out_dim] force of s on q
+        f = 0.5 * (f - f[index[b, s, q]])  # F_qs = -F_sq
+        return f.new_zeros(B * N, f.shape[-1]).index_add_(0, b * N + q, f).view(B, N, -1)

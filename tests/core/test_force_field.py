@@ -41,3 +41,26 @@ def test_configs_fail_loudly_on_unknown_keys():
     assert apply_overrides(cfg, ["integrator.step_size=0.05", "hidden=32"]).hidden == 32
     with pytest.raises(KeyError, match="stepsize"):
         apply_overrides(cfg, ["integrator.stepsize=0.05"])
+
+
+def test_antisymmetric_field_obeys_the_third_law_and_conserves_momentum():
+    from nff_vision.core.dynamics import LearnedSimulator
+    from nff_vision.domains.nbody.model import NBodyForce
+
+    torch.manual_seed(0)
+    B, N = 4, 5
+    field = DeepONetField(2, 3, 3, hidden=16, antisymmetric=True)
+    valid = torch.rand(B, N) > 0.2
+    mask = valid[:, :, None] & valid[:, None, :] & ~torch.eye(N, dtype=torch.bool)
+    f = field(torch.randn(B, N, 2), torch.randn(B, N, N, 3), mask)
+    assert torch.allclose(f.sum(1), torch.zeros(B, 3), atol=1e-5)  # internal forces cancel
+    with pytest.raises(ValueError, match="symmetric"):
+        field(torch.randn(B, N, 2), torch.randn(B, N, N, 3), mask & (torch.rand(B, N, N) > 0.5))
+    # a rollout of the N-body model keeps total momentum fixed
+    sim = LearnedSimulator(NBodyForce(hidden=16, newton3=True), 3, IntegratorConfig("rk4", 0.05))
+    q0, v0 = torch.randn(2, 4, 3), torch.randn(2, 4, 3)
+    ctx = {"mass": torch.rand(2, 4) + 0.1, "movable": torch.ones(2, 4)}
+    with torch.no_grad():
+        _, v = sim.rollout(q0, v0, ctx, torch.linspace(0, 1, 6))
+    p = (ctx["mass"][:, None, :, None] * v).sum(2)  # [B, T, 3]
+    assert torch.allclose(p, p[:, :1].expand_as(p), atol=1e-4)

@@ -18,6 +18,7 @@ class NBodyNFFConfig:
 
     hidden: int = 256
     layers: int = 3
+    newton3: bool = False  # antisymmetric pair forces (momentum conserved); not in the paper
     integrator: IntegratorConfig = dataclasses.field(default_factory=IntegratorConfig)
 
 
@@ -30,9 +31,10 @@ def interaction_mask(valid: torch.Tensor) -> torch.Tensor:
 class NBodyForce(nn.Module):
     """Force on each body: ``sum_s W(f_theta(m_s) * f_phi(m_q, x_q - x_s)) + b``."""
 
-    def __init__(self, hidden: int = 256, layers: int = 3):
+    def __init__(self, hidden: int = 256, layers: int = 3, newton3: bool = False):
         super().__init__()
-        self.field = DeepONetField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers)
+        self.field = DeepONetField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers,
+                                   antisymmetric=newton3)
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         m = ctx["mass"]  # [B, N]
@@ -44,7 +46,8 @@ class NBodyForce(nn.Module):
 
 @register_model("nbody_nff", NBodyNFFConfig)
 def build_nbody_nff(cfg: NBodyNFFConfig) -> LearnedSimulator:
-    return LearnedSimulator(NBodyForce(cfg.hidden, cfg.layers), dims=3, integrator=cfg.integrator, mass="explicit")
+    return LearnedSimulator(NBodyForce(cfg.hidden, cfg.layers, cfg.newton3), dims=3, integrator=cfg.integrator,
+                            mass="explicit")
 
 
 class NewtonForce(nn.Module):
