@@ -58,11 +58,11 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: Experime
     return final
 
 
-def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64, start: int = 0):
+def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64):
     qs = []
     with torch.no_grad():
         for i in range(0, len(traj), batch):
-            qs.append(model.simulate(traj.select(slice(i, i + batch)), frames=frames, start=start)[0])
+            qs.append(model.simulate(traj.select(slice(i, i + batch)), frames=frames)[0])
     return torch.cat(qs)
 
 
