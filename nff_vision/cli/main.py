@@ -4,13 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import nbody
+from . import nbody, phyre
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nff", description="Neural Force Fields: learn, predict, plan.")
     sub = p.add_subparsers(dest="domain", required=True)
     nbody.add_parser(sub)
+    phyre.add_parser(sub)
     return p
 
 
@@ -18,7 +19,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (ValueError, KeyError, FileNotFoundError) as e:
+    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0

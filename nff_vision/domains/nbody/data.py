@@ -23,13 +23,9 @@ import numpy as np
 import torch
 
 from ...core.data import Trajectories
-from ...io import atomic_path
+from ...io import DataFileError, atomic_path
 
 FIELDS = ("pos", "vel", "mass", "n_bodies", "length", "dt", "case")
-
-
-class DataFileError(ValueError):
-    """A data file that is missing, corrupt or mis-shaped; the message names the file and field."""
 
 
 def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:

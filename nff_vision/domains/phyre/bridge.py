@@ -16,7 +16,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import worker as protocol  # the wire format is shared; the worker's phyre imports are lazy
+from . import worker as protocol
+from .masks import ObjectShapes  # the wire format is shared; the worker's phyre imports are lazy
 
 ROOT = Path(__file__).resolve().parents[3]
 WORKER = Path(__file__).with_name("worker.py")
@@ -61,6 +62,39 @@ class Rollouts:
         """Per-action arrays of ``images`` or ``features``."""
         arr = getattr(self, name)
         return np.split(arr, np.cumsum(self.lengths)[:-1]) if arr is not None else []
+
+
+@dataclasses.dataclass
+class TaskRollouts:
+    """Rollouts ``collect`` chose for one task (K actions, L = sum of their lengths, N objects).
+
+    Attributes:
+        chosen: ``[K]`` indices into the candidate actions, in candidate order.
+        statuses: ``[K]`` 1 solved, -1 not solved.
+        lengths: ``[K]`` true frame counts (solved rollouts stop early).
+        images: ``[L, 256, 256]`` uint8 colour codes, row 0 at the bottom.
+        features: ``[L, N, 14]`` featurized objects (jars at their centre of mass; the red ball last).
+        poses: ``[L, N, 3]`` body origin x, y (px) and angle (rad), for rasterising masks.
+        velocities: ``[L, N, 3]`` vx, vy (px/s) and angular velocity (rad/s) at each frame.
+        scene_shapes: body-frame geometry of the N - 1 scene objects (the same for every action).
+        ball_radius: ``[K]`` radius (px) of the placed red ball of each action.
+        scanned: how many candidates were simulated to find them.
+    """
+
+    chosen: np.ndarray
+    statuses: np.ndarray
+    lengths: np.ndarray
+    images: np.ndarray
+    features: np.ndarray
+    poses: np.ndarray
+    velocities: np.ndarray
+    scene_shapes: ObjectShapes
+    ball_radius: np.ndarray
+    scanned: int
+
+    def shapes(self, k: int) -> ObjectShapes:
+        """Geometry of all N objects of rollout ``k`` (scene objects, then its ball)."""
+        return self.scene_shapes.with_ball(float(self.ball_radius[k]))
 
 
 class PhyreWorker:
@@ -153,6 +187,32 @@ class PhyreWorker:
         h, out = self.call("simulate", {"actions": actions}, handle=handle, task_index=int(task_index),
                            stride=int(stride), need_images=need_images, need_featurized_objects=need_featurized_objects)
         return Rollouts(out["statuses"], out["lengths"], out.get("images"), out.get("features"))
+
+    def geometry(self, features: np.ndarray) -> dict[str, np.ndarray]:
+        """Body-frame shapes of objects ``[N, 14]`` as phyre rebuilds them (see ``masks.ObjectShapes``)."""
+        return self.call("geometry", {"features": np.asarray(features, np.float32)})[1]
+
+    def raster(self, features: np.ndarray) -> np.ndarray:
+        """phyre's own raster of each object alone: ``[N, 256, 256]`` uint8 colour codes."""
+        return self.call("raster", {"features": np.asarray(features, np.float32)})[1]["rasters"]
+
+    def collect(self, handle: int, task_index: int, candidates: np.ndarray, n_solved: int, n_unsolved: int,
+                stride: int = 60, max_scan: int = 100_000, fill_unsolved: bool = False) -> TaskRollouts:
+        """Scans ``candidates`` [M, 3] in order for ``n_solved`` solved and ``n_unsolved`` unsolved actions and
+        returns their full rollouts (invalid actions are skipped). ``fill_unsolved``: if fewer solved ones
+        exist within ``max_scan``, unsolved ones take their places."""
+        h, out = self.call("collect", {"candidates": np.asarray(candidates, np.float64).reshape(-1, 3)},
+                           handle=handle, task_index=int(task_index), n_solved=int(n_solved),
+                           n_unsolved=int(n_unsolved), stride=int(stride), max_scan=int(max_scan),
+                           fill_unsolved=bool(fill_unsolved))
+        shapes = ObjectShapes.from_arrays(out, prefix="scene_")
+        rest = {k: v for k, v in out.items() if not k.startswith("scene_")}
+        return TaskRollouts(scanned=int(h["scanned"]), scene_shapes=shapes, **rest)
+
+    def collect_one(self, handle: int, task_index: int, action: np.ndarray, stride: int = 60) -> TaskRollouts | None:
+        """The full rollout of one given action, or None if phyre rejects it as invalid."""
+        roll = self.collect(handle, task_index, np.asarray(action).reshape(1, 3), 1, 1, stride, max_scan=1)
+        return roll if len(roll.statuses) else None
 
     def action_cache(self, n: int = 100_000, seed: int = 42, tier: str = "ball") -> np.ndarray:
         """phyre's discrete action space of ``n`` actions (the official 100k cache is n=100000, seed=42)."""

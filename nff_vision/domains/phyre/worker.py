@@ -132,8 +132,120 @@ def do_evaluator(req, arrays):
     return {"auccess": float(ev.get_auccess())}, {}
 
 
+def _local_shapes(features):
+    """Body-frame shapes of every object, as phyre rebuilds them from its features (walls excluded).
+
+    Returns packed arrays: convex polygons (``vertices`` [V, 2] px, ``poly_start`` [P+1], ``poly_object``
+    [P]) and circles (``circle_object`` [C], ``circle_radius`` [C] px), all centred on the body origin.
+    """
+    from phyre import objects_util
+
+    verts, starts, owners, c_obj, c_rad = [], [0], [], [], []
+    for i in range(len(features)):
+        scene = objects_util.featurized_objects_vector_to_scene(features[[i]])
+        body = scene.user_input_bodies[0] if scene.user_input_bodies else scene.bodies[-1]
+        for shape in body.shapes:
+            if shape.polygon is not None:
+                verts.extend((v.x, v.y) for v in shape.polygon.vertices)
+                starts.append(len(verts))
+                owners.append(i)
+            else:
+                c_obj.append(i)
+                c_rad.append(shape.circle.radius)
+    return {"vertices": np.array(verts, np.float64).reshape(-1, 2), "poly_start": np.array(starts, np.int64),
+            "poly_object": np.array(owners, np.int64), "circle_object": np.array(c_obj, np.int64),
+            "circle_radius": np.array(c_rad, np.float64)}
+
+
+def _body_poses(features):
+    """``[T, N, 3]`` body origin (px) and angle (rad) per frame, with phyre's own arithmetic (jars are
+    featurized at their centre of mass; their body origin is shifted back exactly as phyre does)."""
+    import phyre
+
+    shifted = phyre.simulation.finalize_featurized_objects(
+        np.asarray(features, np.float32), phyre.simulation.PositionShift.FROM_CENTER_OF_MASS)
+    poses = np.empty(shifted.shape[:2] + (3,), np.float64)
+    poses[..., 0] = shifted[..., 0].astype(np.float64) * 256
+    poses[..., 1] = shifted[..., 1].astype(np.float64) * 256
+    poses[..., 2] = shifted[..., 2].astype(np.float64) * 360.0 / 180.0 * np.pi
+    return poses
+
+
+def _chunk_velocities(fine, stride, n_frames):
+    """Velocities ``[n_frames, N, 3]`` (px/s, px/s, rad/s) at frames 0, stride, ...: backward differences
+    of the per-step (1/60 s) featurized positions, which is how Box2D's integrator defines them."""
+    out = np.zeros((n_frames, fine.shape[1], 3), np.float32)
+    for k in range(1, n_frames):
+        a, b = fine[k * stride - 1].astype(np.float64), fine[k * stride].astype(np.float64)
+        out[k, :, :2] = (b[:, :2] - a[:, :2]) * 256 * 60
+        turn = (b[:, 2] - a[:, 2] + 0.5) % 1.0 - 0.5
+        out[k, :, 2] = turn * 2 * np.pi * 60
+    return out
+
+
+def do_geometry(req, arrays):
+    return {}, _local_shapes(arrays["features"])
+
+
+def do_raster(req, arrays):
+    """phyre's own raster of each object alone (``[N, 256, 256]`` uint8 colour codes), for checks."""
+    from phyre import objects_util
+
+    feats = arrays["features"]
+    return {}, {"rasters": np.stack([np.asarray(objects_util.featurized_objects_vector_to_raster(feats[[i]]),
+                                                np.uint8) for i in range(len(feats))])}
+
+
+def do_collect(req, arrays):
+    """Dataset rollouts of one task: scans ``candidates`` in order (status only, the fast path) until
+    ``n_solved`` solved and ``n_unsolved`` unsolved actions are found or ``max_scan`` were tried (with
+    ``fill_unsolved``, unsolved actions then stand in for missing solved ones), and simulates the chosen
+    ones with images, featurized objects, body poses and chunk velocities."""
+    sim = _sim(req["handle"])
+    task = int(req["task_index"])
+    stride, n_solved, n_unsolved = int(req["stride"]), int(req["n_solved"]), int(req["n_unsolved"])
+    solved, unsolved, scanned = [], [], 0
+    spare = n_solved if req.get("fill_unsolved") else 0  # unsolved ones that may stand in for solved ones
+    for idx, a in enumerate(arrays["candidates"][: int(req["max_scan"])]):
+        scanned = idx + 1
+        status = int(sim.simulate_action(task, a, need_images=False, need_featurized_objects=False).status)
+        if status == 1 and len(solved) < n_solved:
+            solved.append(idx)
+        elif status == -1 and len(unsolved) < n_unsolved + spare:
+            unsolved.append(idx)
+        if len(solved) == n_solved and len(unsolved) >= n_unsolved:
+            break
+    unsolved = unsolved[: n_unsolved + n_solved - len(solved)]
+    chosen = sorted(solved + unsolved)  # candidate order
+    statuses = [1 if i in solved else -1 for i in chosen]
+    images, feats, poses, vels, lengths = [], [], [], [], []
+    for idx in chosen:
+        a = arrays["candidates"][idx]
+        res = sim.simulate_action(task, a, need_images=True, need_featurized_objects=True, stride=stride)
+        fine = sim.simulate_action(task, a, need_images=False, need_featurized_objects=True, stride=1)
+        f = np.asarray(res.featurized_objects.features, np.float32)
+        images.append(np.asarray(res.images, np.uint8))
+        feats.append(f)
+        poses.append(_body_poses(f))
+        vels.append(_chunk_velocities(np.asarray(fine.featurized_objects.features, np.float32), stride, len(f)))
+        lengths.append(len(f))
+    scene_features = np.asarray(sim.initial_featurized_objects[task].features, np.float32)[0]
+    n_obj = len(scene_features) + 1
+    ball = [_local_shapes(f[0][[-1]])["circle_radius"][0] for f in feats]
+    out = {"chosen": np.array(chosen, np.int64), "statuses": np.array(statuses, np.int64),
+           "lengths": np.array(lengths, np.int64),
+           "images": np.concatenate(images, 0) if images else np.zeros((0, 256, 256), np.uint8),
+           "features": np.concatenate(feats, 0) if feats else np.zeros((0, n_obj, 14), np.float32),
+           "poses": np.concatenate(poses, 0) if poses else np.zeros((0, n_obj, 3)),
+           "velocities": np.concatenate(vels, 0) if vels else np.zeros((0, n_obj, 3), np.float32),
+           "ball_radius": np.array(ball, np.float64)}
+    out.update({"scene_" + k: v for k, v in _local_shapes(scene_features).items()})
+    return {"scanned": scanned}, out
+
+
 METHODS = {"ping": do_ping, "get_fold": do_get_fold, "init": do_init, "simulate": do_simulate,
-           "action_cache": do_action_cache, "evaluator": do_evaluator}
+           "action_cache": do_action_cache, "evaluator": do_evaluator, "geometry": do_geometry,
+           "raster": do_raster, "collect": do_collect}
 
 
 def main():

@@ -1,0 +1,136 @@
+"""Dataset generation through the real phyre: protocol, format, resumption and corruption."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nff_vision.domains.phyre.bridge import PhyreWorker
+from nff_vision.domains.phyre.dataset import GenerateConfig, PhyreDataset, action_cache, generate, plan_tasks
+from nff_vision.io import DataFileError
+
+TINY = GenerateConfig(template_ids=("00000", "00012"), tasks_per_template=2, actions_per_task=4, max_scan=600)
+
+
+def files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("phyre") / "tiny"
+    return generate(out, TINY, workers=2, progress=False)
+
+
+def test_cache_is_phyres_sampler(tmp_path):
+    with PhyreWorker() as w:
+        cache = action_cache(w, 2000, 42, cache_dir=tmp_path)
+        np.testing.assert_array_equal(cache, w.action_cache(2000, 42))
+    assert cache.shape == (2000, 3) and cache.dtype == np.float32
+    # read back from disk (no worker needed the second time)
+    np.testing.assert_array_equal(action_cache(None, 2000, 42, cache_dir=tmp_path), cache)
+
+
+def test_protocol_plan(tiny):
+    with PhyreWorker() as w:
+        fold = w.get_fold("ball_cross_template", 1)
+    default = plan_tasks(fold, GenerateConfig())
+    assert len(default) == 400 and len({t.split(":")[0] for t in default}) == 20
+    assert not set(default) & set(fold["test"])  # train + dev only
+    assert plan_tasks(fold, GenerateConfig()) == default  # deterministic
+    assert tiny.manifest["tasks"] == plan_tasks(fold, TINY)
+
+
+def test_shards_hold_balanced_padded_rollouts(tiny):
+    assert tiny.complete and len(tiny) == 4
+    info = tiny.summary()
+    assert info["trajectories"] == 16
+    n_static = 0
+    for shard in tiny:
+        assert len(shard) == 4
+        # 2 solved + 2 unsolved where the scan found them, topped up with unsolved otherwise
+        assert (shard.statuses == 1).sum() <= 2
+        T = shard.images.shape[1]
+        assert T == 17
+        for k in range(len(shard)):
+            n = int(shard.lengths[k])
+            assert n == T or shard.statuses[k] == 1  # only solved rollouts stop early
+            # padding repeats the last real frame: no blank frames that would reveal the label
+            assert (shard.images[k, n:] == shard.images[k, n - 1]).all()
+            assert np.abs(shard.velocities[k, 0]).max() == 0  # every rollout starts at rest
+        static = np.isin(shard.colors(), (4, 6))  # purple and black objects never move
+        n_static += static.sum()
+        assert (shard.velocities[:, :, static] == 0).all()
+        assert (shard.poses[:, :, static] == shard.poses[:1, :1, static]).all()
+    assert n_static > 0
+
+
+def test_velocities_are_per_step_differences(tiny):
+    shard = tiny.shard(0)
+    with PhyreWorker() as w:
+        handle, _, _ = w.init([shard.task])
+        k = 0
+        fine = w.simulate(handle, 0, shard.actions[k:k + 1].astype(np.float64), stride=1, need_images=False,
+                          need_featurized_objects=True).features
+    for frame in range(1, int(shard.lengths[k])):
+        step = frame * 60
+        expect = (fine[step, :, :2].astype(np.float64) - fine[step - 1, :, :2]) * 256 * 60
+        np.testing.assert_allclose(shard.velocities[k, frame, :, :2], expect, rtol=1e-5, atol=1e-3)
+
+
+def test_killed_generation_resumes_to_identical_bytes(tiny, tmp_path):
+    out = tmp_path / "resumed"
+    cmd = [sys.executable, "-m", "nff_vision.cli.main", "phyre", "generate", "--template-ids", "00000,00012",
+           "--tasks-per-template", "2", "--actions-per-task", "4", "--max-scan", "600", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / "shards").glob("*.npz")) and proc.poll() is None:
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its phyre workers, mid-run
+    proc.wait()
+    partial = len(list((out / "shards").glob("*.npz")))
+    assert 1 <= partial < 4, "the kill came too late to interrupt the run"
+    resumed = generate(out, TINY, workers=2, progress=False)
+    assert resumed.complete
+    assert files(out) == files(tiny.root)
+
+
+def test_corrupt_shard_is_named_and_regenerated(tiny, tmp_path):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny.root, out)
+    victim = out / tiny.entries[1]["file"]
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    victim.write_bytes(bytes(data))
+    with pytest.raises(DataFileError, match=victim.name):
+        PhyreDataset(out).shard(1)
+    generate(out, TINY, workers=1, progress=False)
+    assert files(out) == files(tiny.root)
+
+
+def test_resume_with_another_config_is_refused(tiny, tmp_path):
+    import shutil
+
+    out = tmp_path / "other"
+    shutil.copytree(tiny.root, out)
+    with pytest.raises(ValueError, match="different config"):
+        generate(out, GenerateConfig(template_ids=("00000",), tasks_per_template=1), workers=1, progress=False)
+
+
+def test_show_writes_pictures(tiny, tmp_path):
+    from nff_vision.cli.main import main
+
+    png, gif = tmp_path / "t.png", tmp_path / "s.gif"
+    assert main(["phyre", "show", "--data", str(tiny.root), "--index", "1", "--masks", "--out", str(png)]) == 0
+    task = tiny.entries[0]["task"]
+    assert main(["phyre", "show", "--task", task, "--action", "0.5,0.9,0.2", "--out", str(gif)]) == 0
+    import imageio.v2 as imageio
+
+    assert imageio.imread(png).ndim == 3 and len(imageio.mimread(gif)) > 1
+    assert main(["phyre", "show", "--task", task, "--action", "0.5,2", "--out", str(png)]) == 2
