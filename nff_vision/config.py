@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -14,24 +15,18 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
         KeyError: a key of ``data`` is not a field of ``cls`` (the message lists the valid ones).
     """
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)  # resolves postponed annotations, inherited fields included
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise KeyError(f"{where}: unknown key(s) {unknown} for {cls.__name__}; valid keys: {sorted(fields)}")
     kwargs = {}
     for name, value in data.items():
-        ftype = fields[name].type
-        sub = _dataclass_type(ftype, cls)
+        ftype = hints.get(name)
+        sub = ftype if dataclasses.is_dataclass(ftype) else None
         if sub is not None and isinstance(value, dict):
             value = from_dict(sub, value, where=f"{where}.{name}")
         kwargs[name] = value
     return cls(**kwargs)
-
-
-def _dataclass_type(ftype: Any, owner: type) -> type | None:
-    if isinstance(ftype, str):  # postponed annotations
-        import sys
-        ftype = vars(sys.modules[owner.__module__]).get(ftype)
-    return ftype if dataclasses.is_dataclass(ftype) else None
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

@@ -12,7 +12,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g = v.add_parser("generate", help="sample rollout datasets (paper default: 20 templates x 20 tasks x 30)")
     g.add_argument("--setup", default="ball_cross_template")
     g.add_argument("--fold", type=int, default=1)
-    g.add_argument("--out", default=None, help="default data/generated/phyre/<setup>_fold<fold>")
+    g.add_argument("--split", choices=["train", "test"], default="train", help="train = phyre's train + dev tasks")
+    g.add_argument("--out", default=None, help="default data/generated/phyre/<setup>_fold<fold>[_test]")
     g.add_argument("--templates", type=int, default=20, help="number of train/dev templates (0 = all)")
     g.add_argument("--template-ids", default="", help="comma-separated templates, e.g. 00000,00018")
     g.add_argument("--tasks-per-template", type=int, default=20)
@@ -22,6 +23,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--workers", type=int, default=2)
     g.add_argument("--limit", type=int, default=None, help="stop after this many new shards")
     g.set_defaults(func=_generate)
+
+    t = v.add_parser("train", help="train the vision NFF on a generated dataset")
+    t.add_argument("--data", default="data/generated/phyre/ball_cross_template_fold1")
+    t.add_argument("--out", default="runs/phyre")
+    t.add_argument("--config", default=None, help="experiment JSON (e.g. models/phyre/config.json)")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="e.g. train.epochs=2")
+    t.add_argument("--device", default="cpu")
+    t.set_defaults(func=_train)
+
+    e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
+    e.add_argument("--ckpt", default="models/phyre/nff.pt")
+    e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
+    e.add_argument("--json", default=None)
+    e.set_defaults(func=_evaluate)
+
+    r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
+    r.add_argument("--ckpt", default="models/phyre/nff.pt")
+    r.add_argument("--task", required=True)
+    r.add_argument("--action", required=True, help="x,y,r in [0, 1]")
+    r.add_argument("--out", required=True, help=".gif or .png")
+    r.set_defaults(func=_rollout)
 
     s = v.add_parser("show", help="render a task (optionally with an action) or a stored rollout as PNG/GIF")
     s.add_argument("--out", required=True, help=".png (grid of frames) or .gif")
@@ -36,17 +58,53 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _generate(args: argparse.Namespace) -> None:
     from ..domains.phyre.dataset import GenerateConfig, generate
 
-    cfg = GenerateConfig(setup=args.setup, fold=args.fold, templates=args.templates,
+    cfg = GenerateConfig(setup=args.setup, fold=args.fold, split=args.split, templates=args.templates,
                          template_ids=tuple(t for t in args.template_ids.split(",") if t),
                          tasks_per_template=args.tasks_per_template, actions_per_task=args.actions_per_task,
                          max_scan=args.max_scan, seed=args.seed)
-    out = args.out or f"data/generated/phyre/{args.setup}_fold{args.fold}"
+    out = args.out or f"data/generated/phyre/{args.setup}_fold{args.fold}" + ("_test" if args.split == "test" else "")
     t0 = time.perf_counter()
     ds = generate(out, cfg, workers=args.workers, limit=args.limit)
     info = ds.summary()
     dt = time.perf_counter() - t0
     print(f"{out}: {info['tasks']}/{info['planned_tasks']} tasks, {info['trajectories']} trajectories "
           f"({info['solved']} solved), {info['bytes'] / 2**20:.1f} MiB; this run {dt:.1f} s")
+
+
+def _train(args: argparse.Namespace) -> None:
+    from ..domains.phyre.api import load_experiment, train
+
+    exp = load_experiment(args.config, args.set)
+    print(f"wrote {train(args.data, args.out, exp, device=args.device)}")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from ..domains.phyre.api import evaluate
+    from ..io import write_json
+
+    res = evaluate(args.ckpt, args.data)
+    print(f"{res['rollouts']} rollouts; per frame (model | nothing moves):")
+    for t, (ce, cs, i, i0) in enumerate(zip(res["center_err"], res["center_err_static"], res["iou"],
+                                            res["iou_static"])):
+        print(f"  t={t:2d}  centre error {ce:7.2f} | {cs:7.2f} px    IoU {i:.3f} | {i0:.3f}")
+    if args.json:
+        write_json(args.json, res)
+        print(f"wrote {args.json}")
+
+
+def _rollout(args: argparse.Namespace) -> None:
+    from ..core.checkpoint import load_model
+    from ..domains.phyre import viz
+    from ..domains.phyre.api import rollout_frames
+    from ..domains.phyre.bridge import PhyreWorker
+    from ..domains.phyre.masks import to_rgb
+
+    action = viz.parse_action(args.action)
+    model = load_model(args.ckpt).eval()
+    with PhyreWorker() as w:
+        true, pred, status = rollout_frames(model, w, args.task, action)
+    viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), args.out)
+    print(f"wrote {args.out}: real phyre (left, {'solved' if status == 1 else 'not solved'}) | NFF (right)")
 
 
 def _show(args: argparse.Namespace) -> None:

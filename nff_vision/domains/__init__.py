@@ -1,2 +1,3 @@
 """Domains plug into the core through a force model; importing this package registers their models."""
 from .nbody import model as _nbody_model  # noqa: F401
+from .phyre import model as _phyre_model  # noqa: F401

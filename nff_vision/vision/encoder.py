@@ -94,7 +94,7 @@ def sparse_conv(coords: torch.Tensor, feats: torch.Tensor, shape: tuple[int, int
     for (ky, kx, src), key in zip(taps, keys):
         n = len(key)
         if n:
-            out.index_add_(0, inverse[start:start + n], feats[src] @ weight[:, :, ky, kx].T)
+            out.index_add_(0, inverse[start:start + n], (feats[src] @ weight[:, :, ky, kx].T).to(out.dtype))
         start += n
     out = out + bias
     out_coords = torch.stack([unique // (Ho * Wo), (unique // Wo) % Ho, unique % Wo], 1).int()

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from pathlib import Path
@@ -10,36 +9,24 @@ from typing import Any
 
 import torch
 
-from ...config import apply_overrides, from_dict, to_dict
+from ...config import to_dict
 from ...core.checkpoint import load_model, save_checkpoint
+from ...core.experiment import Experiment, read_experiment
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
-from ...core.registry import create_model, model_config_class
-from ...core.train import TrainConfig, fit
+from ...core.registry import create_model
+from ...core.train import fit
 from .data import load_trajectories
 
 
 @dataclasses.dataclass
-class ExperimentConfig:
+class ExperimentConfig(Experiment):
     """What ``nff nbody train`` runs: a registered model, its config and the trainer's config."""
 
     model: str = "nbody_nff"
-    model_config: dict = dataclasses.field(default_factory=dict)
-    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
 
 
 def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> ExperimentConfig:
-    """Reads an experiment JSON (unknown keys fail) and applies ``train.x=...`` / ``model.x=...`` overrides."""
-    exp = ExperimentConfig()
-    if path is not None:
-        exp = from_dict(ExperimentConfig, json.loads(Path(path).read_text()), where=str(path))
-    mcfg = from_dict(model_config_class(exp.model), exp.model_config, where=f"{path}: model_config")
-    mo = [o[len("model."):] for o in overrides if o.startswith("model.")]
-    to = [o[len("train."):] for o in overrides if o.startswith("train.")]
-    bad = [o for o in overrides if not o.startswith(("model.", "train."))]
-    if bad:
-        raise ValueError(f"overrides must start with 'model.' or 'train.': {bad}")
-    mcfg = apply_overrides(mcfg, mo)
-    return dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to))
+    return read_experiment(ExperimentConfig, path, overrides)
 
 
 def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,

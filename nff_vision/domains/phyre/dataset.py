@@ -62,6 +62,7 @@ class GenerateConfig:
 
     setup: str = "ball_cross_template"
     fold: int = 1
+    split: str = "train"  # "train" = phyre's train + dev tasks (what published methods train on), or "test"
     templates: int = 20  # how many templates of the train + dev tasks (all if fewer); 0 = all
     template_ids: tuple[str, ...] = ()  # explicit templates instead (must occur in train + dev)
     tasks_per_template: int = 20
@@ -76,6 +77,8 @@ class GenerateConfig:
 
     def __post_init__(self) -> None:
         self.template_ids = tuple(self.template_ids)
+        if self.split not in ("train", "test"):
+            raise ValueError(f"split must be 'train' (train + dev tasks) or 'test', got {self.split!r}")
         if not 0 <= self.solved_fraction <= 1:
             raise ValueError(f"solved_fraction must be in [0, 1], got {self.solved_fraction}")
         for name in ("tasks_per_template", "actions_per_task", "max_scan", "cache_size", "stride"):
@@ -111,15 +114,15 @@ def action_cache(worker, size: int = 100_000, seed: int = 42, tier: str = "ball"
 
 
 def plan_tasks(fold: dict, cfg: GenerateConfig) -> list[str]:
-    """The task ids to sample, template by template, from a ``get_fold`` result (train + dev)."""
-    pool = sorted(set(fold["train"]) | set(fold["dev"]))
+    """The task ids to sample, template by template, from a ``get_fold`` result (train + dev, or test)."""
+    pool = sorted(set(fold["train"]) | set(fold["dev"])) if cfg.split == "train" else sorted(fold["test"])
     by_template: dict[str, list[str]] = {}
     for t in pool:
         by_template.setdefault(t.split(":")[0], []).append(t)
     if cfg.template_ids:
         unknown = [t for t in cfg.template_ids if t not in by_template]
         if unknown:
-            raise ValueError(f"templates {unknown} have no train/dev tasks in {cfg.setup} fold {cfg.fold}; "
+            raise ValueError(f"templates {unknown} have no {cfg.split} tasks in {cfg.setup} fold {cfg.fold}; "
                              f"available: {sorted(by_template)}")
         templates = list(cfg.template_ids)
     else:
@@ -303,7 +306,11 @@ def _resume_state(out: Path, cfg: GenerateConfig) -> dict[str, dict]:
     if not path.is_file():
         return {}
     old = json.loads(path.read_text())
-    if old.get("config") != json.loads(json.dumps(to_dict(cfg))):
+    try:  # fields added since that run take their defaults
+        same = to_dict(from_dict(GenerateConfig, old.get("config", {}))) == to_dict(cfg)
+    except (KeyError, TypeError, ValueError):
+        same = False
+    if not same:
         raise ValueError(f"{path} was generated with a different config; use another --out or delete it.\n"
                          f"  on disk: {old.get('config')}\n  asked:   {to_dict(cfg)}")
     done = {}

@@ -1,0 +1,38 @@
+"""Experiment configs: a registered model, its config and the trainer's config, read from JSON."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import TypeVar
+
+from ..config import apply_overrides, from_dict, to_dict
+from .registry import model_config_class
+from .train import TrainConfig
+
+E = TypeVar("E", bound="Experiment")
+
+
+@dataclasses.dataclass
+class Experiment:
+    """Base of the domains' experiment configs (each sets its default ``model`` and trainer settings)."""
+
+    model: str = ""
+    model_config: dict = dataclasses.field(default_factory=dict)
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+
+
+def read_experiment(cls: type[E], path: str | os.PathLike | None, overrides: list[str] = ()) -> E:
+    """Reads an experiment JSON (unknown keys fail) and applies ``train.x=...`` / ``model.x=...`` overrides."""
+    exp = cls()
+    if path is not None:
+        exp = from_dict(cls, json.loads(Path(path).read_text()), where=str(path))
+    mcfg = from_dict(model_config_class(exp.model), exp.model_config, where=f"{path}: model_config")
+    mo = [o[len("model."):] for o in overrides if o.startswith("model.")]
+    to = [o[len("train."):] for o in overrides if o.startswith("train.")]
+    bad = [o for o in overrides if not o.startswith(("model.", "train."))]
+    if bad:
+        raise ValueError(f"overrides must start with 'model.' or 'train.': {bad}")
+    mcfg = apply_overrides(mcfg, mo)
+    return dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to))

@@ -1,0 +1,165 @@
+"""PHYRE vision-NFF experiments as functions: train, predict a rollout from the initial scene, evaluate
+(centre error and mask IoU against the real simulator), and true-vs-predicted pictures."""
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ...config import to_dict
+from ...core.checkpoint import load_model, save_checkpoint
+from ...core.experiment import Experiment, read_experiment
+from ...core.registry import create_model
+from ...core.train import TrainConfig, fit
+from .dataset import PhyreDataset, Shard
+from .render import iou, render_rollout
+from .states import SCENE, BankBuilder, shard_states, states_from_shards
+
+
+def phyre_train_config() -> TrainConfig:
+    """The paper's PHYRE schedule (2-frame segments, batch 8, cosine 3e-4 → 5e-5, 500 epochs)."""
+    return TrainConfig(epochs=500, segment=2, batch_size=8, lr=3e-4, lr_min=5e-5, weight_decay=0.0,
+                       velocity_weight=0.1, grad_clip=1.0, checkpoint_every=1)
+
+
+@dataclasses.dataclass
+class PhyreExperiment(Experiment):
+    """What ``nff phyre train`` runs."""
+
+    model: str = "phyre_nff"
+    train: TrainConfig = dataclasses.field(default_factory=phyre_train_config)
+    val_tasks: int = 2  # tasks per template held out for validation (by task, never by action)
+
+
+def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> PhyreExperiment:
+    return read_experiment(PhyreExperiment, path, overrides)
+
+
+def split_tasks(ds: PhyreDataset, per_template: int) -> tuple[list[int], list[int]]:
+    """Shard indices for training and validation: the last ``per_template`` tasks of each template."""
+    by_template: dict[str, list[int]] = {}
+    for i, e in enumerate(ds.entries):
+        by_template.setdefault(e["task"].split(":")[0], []).append(i)
+    train, val = [], []
+    for idx in by_template.values():
+        k = min(per_template, len(idx) - 1) if len(idx) > 1 else 0
+        train += idx[: len(idx) - k]
+        val += idx[len(idx) - k:]
+    return sorted(train), sorted(val)
+
+
+def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExperiment, progress: bool = True,
+          device: str = "cpu", shards: list[int] | None = None) -> Path:
+    """Trains on a generated dataset (validation on held-out tasks); returns the final checkpoint."""
+    ds = PhyreDataset(data_dir)
+    tr_idx, val_idx = split_tasks(ds, exp.val_tasks)
+    if shards is not None:
+        tr_idx = [i for i in tr_idx if i in shards]
+        val_idx = [i for i in val_idx if i in shards]
+    return train_on_shards((ds.shard(i) for i in tr_idx), out_dir, exp, (ds.shard(i) for i in val_idx),
+                           progress, device, dt=ds.config.stride / 60.0,
+                           meta={"data": str(data_dir), "train_tasks": len(tr_idx), "val_tasks": len(val_idx)})
+
+
+def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, val_shards=(), progress: bool = True,
+                    device: str = "cpu", dt: float = 1.0, meta: dict | None = None) -> Path:
+    """Trains on the rollouts of ``shards`` (an iterable of ``Shard``, frames ``dt`` s apart); returns the
+    final checkpoint."""
+    torch.manual_seed(exp.train.seed)
+    bank = BankBuilder()
+    tr, bank, _ = states_from_shards(shards, dt, bank)
+    val_shards = list(val_shards)
+    val = states_from_shards(val_shards, dt, bank)[0] if val_shards else None
+    model = create_model(exp.model, exp.model_config).to(device).attach(bank.build())
+    meta = {**(meta or {}), "experiment": to_dict(exp)}
+    hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta)
+    final = Path(out_dir) / "model.pt"
+    model.force.bank = None  # data, not model: rebuilt from whatever scenes the model is applied to
+    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
+                    meta={**meta, "n_train": len(tr), "wall_s": hist["wall_s"][-1]})
+    return final
+
+
+@torch.no_grad()
+def predict_shard(model, shard: Shard, frames: int | None = None, dt: float = 1.0) -> dict[str, np.ndarray]:
+    """Predicted rollouts of every action of a shard from what an agent sees: the initial scene with the
+    placed ball, everything at rest; frames ``dt`` s apart (1 s at phyre's stride 60). Returns com
+    ``[K, T, N, 2]`` px and rotation ``[K, T, N]`` rad."""
+    bank = BankBuilder()
+    st = shard_states(shard, bank)
+    model.attach(bank.build())
+    K, T, N = st["q"].shape[:3]
+    T = frames or T
+    q0 = torch.from_numpy(st["q"][:, 0]).float()
+    ctx = {"obj_id": torch.from_numpy(st["obj_id"]), "color": torch.from_numpy(st["color"].astype(np.int64)),
+           "theta0": torch.from_numpy(st["theta0"]).float(),
+           "movable": torch.from_numpy(~np.isin(st["color"], (4, 6))).float()}
+    times = torch.arange(T, dtype=torch.float32) * dt
+    q, _ = model.rollout(q0, torch.zeros_like(q0), ctx, times)
+    if not torch.isfinite(q).all():
+        raise FloatingPointError(f"{shard.path}: the predicted rollout contains NaN or inf")
+    extent = np.array([bank.stats[i][2] for i in st["obj_id"].ravel()]).reshape(K, 1, N)
+    q = q.double().numpy()
+    return {"com": q[..., :2] * SCENE, "rotation": q[..., 2] / extent - st["theta0"][:, None]}
+
+
+def evaluate_shard(model, shard: Shard) -> dict[str, np.ndarray]:
+    """Per rollout and frame: mean centre error (px) over dynamic objects and mean mask IoU, against the
+    real simulator; also the same for the "nothing moves" baseline. Arrays ``[K, T]`` with NaN after a
+    rollout's true length."""
+    pred = predict_shard(model, shard)
+    K, T = shard.lengths.shape[0], shard.images.shape[1]
+    colors = shard.colors()
+    dyn = ~np.isin(colors, (4, 6))
+    out = {k: np.full((K, T), np.nan) for k in ("center_err", "iou", "center_err_static", "iou_static")}
+    for k in range(K):
+        n = int(shard.lengths[k])
+        true_masks = shard.masks(k, slice(0, n))
+        com0 = shard.features[k, 0, :, :2].astype(np.float64) * SCENE
+        _, pm = render_rollout(true_masks[0], com0, pred["com"][k, :n], pred["rotation"][k, :n], colors)
+        true_com = shard.features[k, :n, :, :2].astype(np.float64) * SCENE
+        out["center_err"][k, :n] = np.linalg.norm(pred["com"][k, :n] - true_com, axis=-1)[:, dyn].mean(1)
+        out["center_err_static"][k, :n] = np.linalg.norm(com0[None] - true_com, axis=-1)[:, dyn].mean(1)
+        out["iou"][k, :n] = iou(pm[:, dyn], true_masks[:, dyn]).mean(1)
+        out["iou_static"][k, :n] = iou(np.repeat(true_masks[:1, dyn], n, 0), true_masks[:, dyn]).mean(1)
+    return out
+
+
+def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[int] | None = None,
+             progress: bool = True) -> dict[str, list[float]]:
+    """Centre error and IoU per frame (mean over rollouts), model and "nothing moves", on ``shards``."""
+    from tqdm import tqdm
+
+    model = load_model(ckpt).eval()
+    ds = PhyreDataset(data_dir)
+    shards = list(range(len(ds))) if shards is None else shards
+    rows = [evaluate_shard(model, ds.shard(i)) for i in tqdm(shards, desc="evaluate", disable=not progress)]
+    res = {k: np.nanmean(np.concatenate([r[k] for r in rows]), 0).tolist() for k in rows[0]}
+    res["rollouts"] = int(sum(len(r["iou"]) for r in rows))
+    return res
+
+
+def rollout_frames(model, worker, task_id: str, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """True (real phyre) and predicted colour-code frames ``[T, 256, 256]`` of one action on one task."""
+    from .dataset import _pad
+
+    handle, _, _ = worker.init([task_id])
+    roll = worker.collect_one(handle, 0, action)
+    if roll is None:
+        raise ValueError(f"action {list(action)} is invalid for task {task_id} (the ball overlaps an object)")
+    T = 17
+    arrays = {"task_id": np.array(task_id), "actions": np.asarray(action, np.float32)[None],
+              "statuses": roll.statuses.astype(np.int8), "lengths": roll.lengths.astype(np.int16),
+              "ball_radius": roll.ball_radius}
+    for name in ("images", "features", "poses", "velocities"):
+        arrays[name] = _pad([getattr(roll, name)], T)
+    arrays.update(roll.scene_shapes.to_arrays(prefix="scene_"))
+    shard = Shard(Path(task_id), arrays)
+    pred = predict_shard(model, shard)
+    masks0 = shard.masks(0, slice(0, 1))[0]
+    com0 = shard.features[0, 0, :, :2].astype(np.float64) * SCENE
+    images, _ = render_rollout(masks0, com0, pred["com"][0], pred["rotation"][0], shard.colors())
+    return shard.images[0], images, int(roll.statuses[0])

@@ -1,0 +1,146 @@
+"""PHYRE rollouts as core ``Trajectories`` plus a bank of canonical object masks.
+
+Coordinates (per object, scene units: 1 = 256 px, time in seconds):
+
+- ``q = (x, y, ρ·θ)``: centre of mass, and the angle times the object's extent ρ (largest distance of its
+  pixels from the centre of mass), so that every coordinate is a length and one MSE weighs a rotation
+  by how far it moves the object's pixels;
+- ``qd = (vx, vy, ρ·ω)``.
+
+Each object's shape enters through its *canonical mask*: its pixels at frame 0 relative to its centre of
+mass, on a 512 × 512 canvas centred there. Scene objects are the same in every rollout of a task and the
+red ball depends only on its radius, so a ``MaskBank`` holds each distinct mask once and trajectories refer
+to it by ``ctx['obj_id']``.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from ...core.data import Trajectories
+from ...vision.encoder import SparseMasks
+from .dataset import PhyreDataset, Shard
+
+SCENE = 256.0  # px per scene unit
+CANVAS = 512
+STATIC_COLORS = (4, 6)  # purple, black
+
+
+@dataclasses.dataclass
+class MaskBank:
+    """Distinct canonical masks: ``coords`` ``[P, 3]`` (mask id, row, col) on a 512² canvas."""
+
+    coords: torch.Tensor
+    area: torch.Tensor  # [M] scene units²
+    inertia: torch.Tensor  # [M] second moment of area about the centre of mass (scene units⁴)
+    extent: torch.Tensor  # [M] largest pixel distance from the centre of mass (scene units)
+
+    def __len__(self) -> int:
+        return len(self.area)
+
+    def subset(self, ids: torch.Tensor) -> SparseMasks:
+        """The masks ``ids`` ``[K]`` (distinct) as a batch of K."""
+        lookup = torch.full((len(self),), -1, dtype=torch.long)
+        lookup[ids] = torch.arange(len(ids))
+        new = lookup[self.coords[:, 0].long()]
+        keep = new >= 0
+        c = self.coords[keep].clone()
+        c[:, 0] = new[keep].int()
+        return SparseMasks(c.contiguous(), len(ids), (CANVAS, CANVAS))
+
+
+class BankBuilder:
+    """Collects canonical masks, deduplicating by key."""
+
+    def __init__(self) -> None:
+        self.keys: dict[tuple, int] = {}
+        self.coords: list[np.ndarray] = []
+        self.stats: list[tuple[float, float, float]] = []
+
+    def add(self, key: tuple, mask: np.ndarray, com_px: np.ndarray) -> int:
+        """``mask`` [256, 256] bool (row 0 at the bottom), centre of mass ``com_px`` (x, y)."""
+        if key in self.keys:
+            return self.keys[key]
+        rows, cols = np.nonzero(mask)
+        dx, dy = cols + 0.5 - com_px[0], rows + 0.5 - com_px[1]
+        r2 = dx * dx + dy * dy
+        area = len(rows) / SCENE ** 2
+        self.stats.append((area, float(r2.sum()) / SCENE ** 4, float(np.sqrt(r2.max()) if len(r2) else 0) / SCENE))
+        off = CANVAS // 2
+        rr = np.clip(np.floor(dy).astype(int) + off, 0, CANVAS - 1)
+        cc = np.clip(np.floor(dx).astype(int) + off, 0, CANVAS - 1)
+        idx = len(self.coords)
+        self.coords.append(np.stack([np.full_like(rr, idx), rr, cc], 1))
+        self.keys[key] = idx
+        return idx
+
+    def build(self) -> MaskBank:
+        coords = torch.from_numpy(np.concatenate(self.coords).astype(np.int32))
+        area, inertia, extent = (torch.tensor(v, dtype=torch.float32) for v in zip(*self.stats))
+        return MaskBank(coords, area, inertia, extent.clamp(min=1.0 / SCENE))
+
+
+def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> dict[str, np.ndarray]:
+    """Arrays of one shard's K rollouts: q, qd ``[K, T, N, 3]``, length, obj_id, color ``[K, N]``."""
+    K, T, N = shard.features.shape[:3]
+    colors = shard.colors()
+    obj_id = np.zeros((K, N), np.int64)
+    for k in range(K):
+        masks = shard.masks(k, slice(0, 1))[0]  # [N, 256, 256] at frame 0
+        com = shard.features[k, 0, :, :2].astype(np.float64) * SCENE
+        for n in range(N):
+            key = ("ball", float(shard.ball_radius[k])) if n == N - 1 else (shard.task, n)
+            obj_id[k, n] = bank.add(key, masks[n], com[n])
+    extent = np.array([bank.stats[i][2] for i in obj_id.ravel()], np.float64).reshape(K, 1, N)
+    theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)  # [K, T, N]
+    q = np.concatenate([shard.features[..., :2].astype(np.float64), (theta * extent)[..., None]], -1)
+    v = shard.velocities.astype(np.float64)
+    qd = np.concatenate([v[..., :2] / SCENE, (v[..., 2] * extent)[..., None]], -1)
+    T = frames or T
+    return {"q": q[:, :T], "qd": qd[:, :T], "length": np.minimum(shard.lengths, T), "obj_id": obj_id,
+            "theta0": theta[:, 0],
+            "color": np.broadcast_to(colors, (K, N)).copy(), "status": shard.statuses.copy()}
+
+
+def load_states(ds: PhyreDataset, shards: list[int] | None = None,
+                bank: BankBuilder | None = None) -> tuple[Trajectories, BankBuilder, list[str]]:
+    """All rollouts of the chosen shards of ``ds`` (read one at a time) as padded ``Trajectories``."""
+    shards = range(len(ds)) if shards is None else shards
+    return states_from_shards((ds.shard(i) for i in shards), ds.config.stride / 60.0, bank)
+
+
+def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
+                       ) -> tuple[Trajectories, BankBuilder, list[str]]:
+    """Rollouts of ``shards`` as padded ``Trajectories`` (``dt`` s between frames) and their mask bank.
+
+    ctx: ``obj_id`` [S, N] bank rows, ``color`` [S, N] phyre colour codes, ``movable`` [S, N],
+    ``theta0`` [S, N] angle at frame 0, ``status`` [S] (1 solved, -1 not).
+    """
+    bank = bank or BankBuilder()
+    parts, tasks = [], []
+    for sh in shards:
+        parts.append(shard_states(sh, bank))
+        tasks += [sh.task] * len(sh)
+    if not parts:
+        raise ValueError("no rollouts to load")
+    N = max(p["q"].shape[2] for p in parts)
+
+    def pad(a: np.ndarray, axis: int, size: int) -> np.ndarray:
+        widths = [(0, 0)] * a.ndim
+        widths[axis] = (0, size - a.shape[axis])
+        return np.pad(a, widths)
+
+    cat = lambda key, axis: np.concatenate([pad(p[key], axis, N) for p in parts])  # noqa: E731
+    valid = np.concatenate([pad(np.ones(p["obj_id"].shape, bool), 1, N) for p in parts])
+    color = cat("color", 1)
+    ctx = {"obj_id": torch.from_numpy(cat("obj_id", 1)),
+           "color": torch.from_numpy(color.astype(np.int64)),
+           "movable": torch.from_numpy(valid & ~np.isin(color, STATIC_COLORS)).float(),
+           "theta0": torch.from_numpy(cat("theta0", 1)).float(),
+           "status": torch.from_numpy(np.concatenate([p["status"] for p in parts]).astype(np.int64))}
+    traj = Trajectories(torch.from_numpy(cat("q", 2)).float(), torch.from_numpy(cat("qd", 2)).float(),
+                        torch.from_numpy(np.concatenate([p["length"] for p in parts]).astype(np.int64)),
+                        torch.from_numpy(valid), dt, ctx)
+    return traj, bank, tasks

@@ -1,0 +1,71 @@
+"""The vision NFF: rigid mask motion, gravity, and a brief training against "nothing moves"."""
+import numpy as np
+import pytest
+import torch
+
+from nff_vision.domains.phyre import api
+from nff_vision.domains.phyre.dataset import GenerateConfig, generate
+from nff_vision.domains.phyre.masks import ObjectShapes, rasterize
+from nff_vision.domains.phyre.model import PhyreNFFConfig
+from nff_vision.domains.phyre.render import iou, move_mask
+
+
+def jar_like_mask() -> np.ndarray:
+    """A U-shaped object (three bars) drawn by the exact rasteriser, tilted."""
+    bars = [[(-30, -3), (30, -3), (30, 3), (-30, 3)], [(-30, 3), (-24, 3), (-24, 40), (-30, 40)],
+            [(24, 3), (30, 3), (30, 40), (24, 40)]]
+    shapes = ObjectShapes(np.array(sum(bars, []), float), np.array([0, 4, 8, 12]), np.zeros(3, int),
+                          np.zeros(0, int), np.zeros(0))
+    return rasterize(shapes, np.array([[[120.3, 100.7, 0.3]]]))[0, 0]
+
+
+def test_rigidly_moved_mask_keeps_area_and_inverse_restores_it():
+    mask = jar_like_mask()
+    rows, cols = np.nonzero(mask)
+    com0 = np.array([cols.mean() + 0.5, rows.mean() + 0.5])
+    com = com0 + (17.3, -9.6)
+    moved = move_mask(mask, com0, com, 0.8)
+    assert abs(int(moved.sum()) - int(mask.sum())) <= 0.03 * mask.sum()
+    back = move_mask(moved, com, com0, -0.8)
+    assert iou(back, mask) > 0.93
+    # a whole-pixel translation without rotation is exact
+    np.testing.assert_array_equal(move_mask(mask, com0, com0 + (5, -7), 0.0), np.roll(mask, (-7, 5), (0, 1)))
+
+
+@pytest.fixture(scope="module")
+def one_template(tmp_path_factory):
+    cfg = GenerateConfig(template_ids=("00002",), tasks_per_template=1, actions_per_task=12, max_scan=2000)
+    return generate(tmp_path_factory.mktemp("phyre") / "t00002", cfg, workers=1, progress=False)
+
+
+def test_phyre_gravity_matches_the_models_initial_value(one_template):
+    """A ball still in free fall after 1 s moves down at phyre's gravity times 1 s (several balls agree)."""
+    shard = one_template.shard(0)
+    vy = shard.velocities[:, 1, -1, 1] / 256.0  # scene units / s after one second
+    free = np.isclose(vy, vy.min(), atol=1e-4)
+    assert free.sum() >= 3
+    assert abs(vy.min() - PhyreNFFConfig().gravity) < 0.01
+
+
+def test_brief_training_beats_nothing_moves_on_held_out_actions(one_template, tmp_path):
+    """After a short training on 8 rollouts of one task, the prediction one second after the ball is placed
+    is closer to the real simulator than "nothing moves" on 4 held-out actions. (Long horizons are not
+    asserted: a briefly trained field lets objects pass through supports; see docs/RESULTS.md.)"""
+    from nff_vision.core.checkpoint import load_model
+    from nff_vision.domains.phyre.dataset import Shard
+
+    exp = api.load_experiment(None, ["train.epochs=20", "train.batch_size=16", "train.lr=1e-3",
+                                     "train.velocity_weight=1.0", "model.hidden=64", "train.checkpoint_every=100"])
+    exp.val_tasks = 0
+    shard = one_template.shard(0)
+
+    def sub(ks):
+        return Shard(shard.path, {k: (v[ks] if v.ndim and len(v) == len(shard) else v) for k, v in shard.arrays.items()})
+
+    ckpt = api.train_on_shards([sub(np.arange(8))], tmp_path / "run", exp, progress=False)
+    model = load_model(ckpt).eval()
+    res = api.evaluate_shard(model, sub(np.arange(8, 12)))
+    err, still = res["center_err"][:, 1], res["center_err_static"][:, 1]
+    assert np.isfinite(err).all() and still.mean() > 5  # the objects do move in the first second
+    assert err.mean() < still.mean(), (err, still)
+    assert res["iou"][:, 1].mean() > res["iou_static"][:, 1].mean()
