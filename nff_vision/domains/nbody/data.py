@@ -17,13 +17,12 @@ case       [S] str          system type, e.g. ``planetary-3`` (informational)
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from ...core.data import Trajectories
-from ...io import DataFileError, atomic_path
+from ...io import DataFileError, atomic_path, read_npz
 
 FIELDS = ("pos", "vel", "mass", "n_bodies", "length", "dt", "case")
 
@@ -36,14 +35,7 @@ def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
 
 def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Reads and validates an N-body file; raises ``DataFileError`` naming the file and field."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataFileError(f"{path}: no such N-body data file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except Exception as e:  # noqa: BLE001 - any read failure is a corrupt file
-        raise DataFileError(f"{path}: not a readable .npz file ({type(e).__name__}: {e})") from e
+    arrays = read_npz(path)
     validate(arrays, str(path))
     return arrays
 
