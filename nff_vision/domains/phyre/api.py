@@ -14,7 +14,7 @@ from ...core.checkpoint import load_model, save_checkpoint
 from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
-from .dataset import PhyreDataset, Shard
+from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays
 from .render import iou, render_rollout
 from .states import SCENE, BankBuilder, shard_states, states_from_shards
 
@@ -144,19 +144,11 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[
 
 def rollout_frames(model, worker, task_id: str, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """True (real phyre) and predicted colour-code frames ``[T, 256, 256]`` of one action on one task."""
-    from .dataset import _pad
-
     handle, _, _ = worker.init([task_id])
     roll = worker.collect_one(handle, 0, action)
     if roll is None:
         raise ValueError(f"action {list(action)} is invalid for task {task_id} (the ball overlaps an object)")
-    T = 17
-    arrays = {"task_id": np.array(task_id), "actions": np.asarray(action, np.float32)[None],
-              "statuses": roll.statuses.astype(np.int8), "lengths": roll.lengths.astype(np.int16),
-              "ball_radius": roll.ball_radius}
-    for name in ("images", "features", "poses", "velocities"):
-        arrays[name] = _pad([getattr(roll, name)], T)
-    arrays.update(roll.scene_shapes.to_arrays(prefix="scene_"))
+    arrays = shard_arrays(task_id, roll, action, np.array([-1]), GenerateConfig().frames)
     shard = Shard(Path(task_id), arrays)
     pred = predict_shard(model, shard)
     masks0 = shard.masks(0, slice(0, 1))[0]

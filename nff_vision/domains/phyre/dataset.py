@@ -95,11 +95,15 @@ class GenerateConfig:
         return solved, self.actions_per_task - solved
 
 
+def action_cache_path(size: int, seed: int, tier: str = "ball", cache_dir: Path = CACHE_DIR) -> Path:
+    return Path(cache_dir) / f"action_cache_{tier}_{size}_{seed}.npy"
+
+
 def action_cache(worker, size: int = 100_000, seed: int = 42, tier: str = "ball",
                  cache_dir: Path = CACHE_DIR) -> np.ndarray:
     """phyre's discrete action cache (the official one is size 100000, seed 42), regenerated offline with
     phyre's own sampler and kept on disk; ``[size, 3]`` float32."""
-    path = Path(cache_dir) / f"action_cache_{tier}_{size}_{seed}.npy"
+    path = action_cache_path(size, seed, tier, cache_dir)
     if path.is_file():
         try:
             arr = np.load(path, allow_pickle=False)
@@ -168,18 +172,23 @@ def collect_task(worker, handle: int, index: int, task_id: str, cache: np.ndarra
                           cfg.fill_unsolved)
     if len(roll.statuses) == 0:
         raise RuntimeError(f"task {task_id}: no valid action among the first {cfg.max_scan} candidates")
+    return shard_arrays(task_id, roll, cache[order[roll.chosen]], order[roll.chosen], cfg.frames)
+
+
+def shard_arrays(task_id: str, roll, actions: np.ndarray, cache_index: np.ndarray, frames: int) -> dict[str, np.ndarray]:
+    """A task's ``TaskRollouts`` as shard arrays (module docstring), ragged rollouts padded to ``frames``."""
     split = np.cumsum(roll.lengths)[:-1]
     arrays = {
         "task_id": np.array(task_id),
-        "actions": cache[order[roll.chosen]].astype(np.float32),
-        "cache_index": order[roll.chosen].astype(np.int64),
+        "actions": np.asarray(actions, np.float32).reshape(-1, 3),
+        "cache_index": np.asarray(cache_index, np.int64),
         "statuses": roll.statuses.astype(np.int8),
         "lengths": roll.lengths.astype(np.int16),
         "scanned": np.array(roll.scanned, np.int64),
         "ball_radius": roll.ball_radius.astype(np.float64),
     }
     for name in ("images", "features", "poses", "velocities"):
-        arrays[name] = _pad(np.split(getattr(roll, name), split), cfg.frames)
+        arrays[name] = _pad(np.split(getattr(roll, name), split), frames)
     arrays.update(roll.scene_shapes.to_arrays(prefix="scene_"))
     return arrays
 
@@ -342,7 +351,7 @@ def generate(out: str | os.PathLike, cfg: GenerateConfig, workers: int = 2, prog
         fold = w0.get_fold(cfg.setup, cfg.fold)
         tasks = plan_tasks(fold, cfg)
         cache = action_cache(w0, cfg.cache_size, cfg.cache_seed, fold["tier"])
-        cache_sha = sha256_file(CACHE_DIR / f"action_cache_{fold['tier']}_{cfg.cache_size}_{cfg.cache_seed}.npy")
+        cache_sha = sha256_file(action_cache_path(cfg.cache_size, cfg.cache_seed, fold["tier"]))
         todo = [t for t in tasks if t not in done][: limit if limit is not None else None]
         handles: dict[int, int] = {}
         index = {t: i for i, t in enumerate(tasks)}

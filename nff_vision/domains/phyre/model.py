@@ -147,11 +147,8 @@ class PhyreSimulator(LearnedSimulator):
         return super().rollout(q0, qd0, self.prepare(ctx, q0), times)
 
     def simulate(self, traj, frames=None, start=0):
-        ctx = dict(traj.ctx)
-        ctx["valid"] = traj.valid
-        frames = traj.n_frames - start if frames is None else frames
-        times = traj.times(frames) + start * traj.dt
-        return self.rollout(traj.q[:, start], traj.qd[:, start], ctx, times)
+        # padding objects must not act as sources: the force model reads them from ctx
+        return super().simulate(dataclasses.replace(traj, ctx={**traj.ctx, "valid": traj.valid}), frames, start)
 
 
 @register_model("phyre_nff", PhyreNFFConfig)

@@ -81,7 +81,7 @@ def task_frames(worker, task_id: str, action: Sequence[float] | None, tier: str 
                 with_masks: bool = False) -> tuple[np.ndarray, int]:
     """Frames of a task simulated by the real phyre: its initial scene if ``action`` is None. Returns
     (RGB frames, status)."""
-    from .masks import ObjectShapes, rasterize
+    from .masks import rasterize
 
     handle, scenes, feats = worker.init([task_id], tier)
     if action is None:
