@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import platform
-import re
 from pathlib import Path
 
 import torch
@@ -20,22 +18,13 @@ from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.nbody import api
 from nff_vision.domains.nbody.plots import plot_field
 from nff_vision.io import atomic_path, write_json
+from nff_vision.report import cpu_name, peak_rss_gib, replace_section
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_T1 = {  # Table 1, NFF column: (within [0,T], within [0,3T], cross [0,3T])
     "rmse": (0.097, 0.525, 1.226), "fpe": (0.104, 0.592, 1.418), "pce": (0.007, 0.021, 0.035), "r": (0.996, 0.949, 0.803)}
 PAPER_PLAN = {"within": 0.067, "cross": 0.140}  # Table 3, NFF
 PAPER_PLAN_S = {"within": 1.717, "cross": 1.716}  # Table A3, NFF backward integration (GPU)
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def fmt(res: dict, key: str) -> str:
@@ -84,14 +73,6 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
               f"{inside[len(inside) // 2]:.3f} for r in [1, 3] (training radii), "
               f"{outside[len(outside) // 2]:.3f} for r in (3, 6] (extrapolation)."]
     return "\n".join(lines)
-
-
-def peak_rss_gib(time_log: str | None) -> float | None:
-    """Peak resident memory from a ``/usr/bin/time -v`` log, in GiB."""
-    if not time_log or not Path(time_log).exists():
-        return None
-    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", Path(time_log).read_text())
-    return int(m[1]) / 2 ** 20 if m else None
 
 
 def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str, rss: float | None) -> str:
@@ -154,12 +135,7 @@ def main() -> None:
         f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "")
     block = render(Path(a.ckpt), ev, plans, field, cmd)
     print(block)
-    text = Path(a.results).read_text()
-    new = re.sub(r"(<!-- nbody:begin -->\n).*?(\n<!-- nbody:end -->)", lambda m: m[1] + block + m[2], text, flags=re.S)
-    if new == text and "<!-- nbody:begin -->" not in text:
-        raise SystemExit(f"{a.results} has no <!-- nbody:begin --> marker")
-    with atomic_path(a.results) as tmp:
-        tmp.write_text(new)
+    replace_section(a.results, "nbody", block)
     print(f"updated {a.results}")
     if a.card:
         with atomic_path(a.card) as tmp:

@@ -36,6 +36,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--ckpt", default="models/phyre/nff.pt")
     e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
     e.add_argument("--json", default=None)
+    e.add_argument("--held-out", action="store_true",
+                   help="only the tasks the checkpoint's training held out (within-template test)")
     e.set_defaults(func=_evaluate)
 
     r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
@@ -45,6 +47,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--out", required=True, help=".gif or .png")
     r.set_defaults(func=_rollout)
 
+    f = v.add_parser("field", help="the force field on a red ball: real simulator vs learned (Fig. 3(a))")
+    f.add_argument("--ckpt", default="models/phyre/nff.pt")
+    f.add_argument("--tasks", required=True, help="comma-separated task ids, e.g. 00000:001,00002:017")
+    f.add_argument("--grid", type=int, default=64, help="balls per side of the grid (paper: 64)")
+    f.add_argument("--radius", type=float, default=0.2, help="the ball's action radius in [0, 1]")
+    f.add_argument("--steps", type=int, default=6, help="simulator steps (1/60 s) per finite-difference step")
+    f.add_argument("--out", required=True, help=".png")
+    f.add_argument("--json", default=None, help="also write the fields and their agreement here")
+    f.set_defaults(func=_field)
     s = v.add_parser("show", help="render a task (optionally with an action) or a stored rollout as PNG/GIF")
     s.add_argument("--out", required=True, help=".png (grid of frames) or .gif")
     s.add_argument("--task", default=None, help="task id, e.g. 00008:012")
@@ -82,11 +93,12 @@ def _evaluate(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import evaluate
     from ..io import write_json
 
-    res = evaluate(args.ckpt, args.data)
+    res = evaluate(args.ckpt, args.data, held_out=args.held_out)
     print(f"{res['rollouts']} rollouts; per frame (model | nothing moves):")
-    for t, (ce, cs, i, i0) in enumerate(zip(res["center_err"], res["center_err_static"], res["iou"],
-                                            res["iou_static"])):
-        print(f"  t={t:2d}  centre error {ce:7.2f} | {cs:7.2f} px    IoU {i:.3f} | {i0:.3f}")
+    for t, (ce, cs, i, i0, dv) in enumerate(zip(res["center_err_median"], res["center_err_static_median"],
+                                                res["iou"], res["iou_static"], res["diverged"])):
+        print(f"  t={t:2d}  median centre error {ce:7.2f} | {cs:7.2f} px    IoU {i:.3f} | {i0:.3f}    "
+              f"diverged {dv:.3f}")
     if args.json:
         write_json(args.json, res)
         print(f"wrote {args.json}")
@@ -105,6 +117,39 @@ def _rollout(args: argparse.Namespace) -> None:
         true, pred, status = rollout_frames(model, w, args.task, action)
     viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), args.out)
     print(f"wrote {args.out}: real phyre (left, {'solved' if status == 1 else 'not solved'}) | NFF (right)")
+
+
+def _field(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from ..core.checkpoint import load_model
+    from ..domains.phyre import field
+    from ..domains.phyre.bridge import PhyreWorker
+    from ..io import write_json
+
+    model = load_model(args.ckpt).eval()
+    actions = field.grid_actions(args.grid, args.radius)
+    panels, report = [], {}
+    with PhyreWorker() as w:
+        for task in [t for t in args.tasks.split(",") if t]:
+            true, valid = field.true_field(w, task, actions, args.steps)
+            if not valid.any():
+                raise ValueError(f"no grid point is a valid action on task {task}")
+            learned = field.learned_field(model, w, task, actions, valid, args.steps)
+            _, scenes, _ = w.init([task])
+            panels.append({"task": task, "image": scenes[0], "true": true, "learned": learned})
+            agree = field.agreement(true[valid], learned[valid])
+            report[task] = {**agree, "valid_points": int(valid.sum())}
+            print(f"{task}: {int(valid.sum())} valid grid points; cosine {agree['cosine']:.3f}, "
+                  f"relative error {agree['relative_error']:.3f}")
+    field.plot_fields(args.out, panels, args.grid)
+    print(f"wrote {args.out}")
+    if args.json:
+        write_json(args.json, {"grid": args.grid, "radius": args.radius, "steps": args.steps, "tasks": report,
+                               "fields": {p["task"]: {k: [[None if np.isnan(v) else float(v) for v in row]
+                                                          for row in p[k]] for k in ("true", "learned")}
+                                          for p in panels}})  # null where the ball could not be placed
+        print(f"wrote {args.json}")
 
 
 def _show(args: argparse.Namespace) -> None:

@@ -47,6 +47,20 @@ class Trajectories:
         return Trajectories(self.q[idx], self.qd[idx], self.length[idx], self.valid[idx], self.dt,
                             {k: v[idx] for k, v in self.ctx.items()})
 
+    def compact(self) -> "Trajectories":
+        """The same trajectories without the trailing object slots that are padding in all of them.
+
+        Per-object ctx fields (``[S, N, ...]``) are cut too. Losses and forces ignore padding, so nothing
+        changes but the cost: a batch of small scenes no longer pays for the largest scene's padding.
+        """
+        N = self.q.shape[2]
+        used = self.valid.any(0).nonzero()
+        n = int(used[-1]) + 1 if len(used) else 1
+        if n == N:
+            return self
+        ctx = {k: (v[:, :n] if v.dim() >= 2 and v.shape[1] == N else v) for k, v in self.ctx.items()}
+        return Trajectories(self.q[:, :, :n], self.qd[:, :, :n], self.length, self.valid[:, :n], self.dt, ctx)
+
     def truncate(self, frames: int) -> "Trajectories":
         """The first ``frames`` frames of every trajectory."""
         return Trajectories(self.q[:, :frames], self.qd[:, :frames], self.length.clamp(max=frames), self.valid,

@@ -67,15 +67,45 @@ class DeepONetField(nn.Module):
         Returns:
             ``[B, N, out_dim]`` summed force (``b`` only where a query has no neighbour).
         """
-        B, N = source.shape[:2]
-        branch = self.branch(source)  # [B, N, H], once per object
         b, q, s = gather_pairs(mask)
-        trunk = self.trunk(pair[b, q, s])  # [P, H], once per interacting pair
-        prod = (trunk * branch[b, s]).float()  # [P, H]; summed in fp32 even under autocast
         if self.antisymmetric:
+            prod = (self.trunk(pair[b, q, s]) * self.branch(source)[b, s]).float()
             return self._antisymmetric_sum(prod, b, q, s, mask)
-        summed = prod.new_zeros(B * N, prod.shape[-1]).index_add_(0, b * N + q, prod)
-        return self.out(summed.view(B, N, -1))  # [B, N, out_dim]
+        return self.forward_pairs(source, pair[b, q, s], b, q, s, source.shape[1])
+
+    def forward_pairs(self, source: torch.Tensor, pair: torch.Tensor, b: torch.Tensor, q: torch.Tensor,
+                      s: torch.Tensor, n_query: int, query: torch.Tensor | None = None,
+                      reduce: bool = True) -> torch.Tensor:
+        """Force on every query object from an explicit list of interacting pairs.
+
+        Args:
+            source: ``[B, M, Fb]`` per-object branch features (M sources, e.g. objects and walls).
+            pair: ``[P, Fp]`` trunk features of the pairs ``(b[p], q[p], s[p])``.
+            b, q, s: ``[P]`` scene, query (``< n_query``) and source (``< M``) of every pair.
+            query: optional ``[B, n_query, Fq]`` features of the query alone, appended to every pair's trunk
+                input after ``pair``. Its share of the trunk's first (linear) layer is computed once per
+                query object and gathered, which is exact and saves a ``[P, Fq]`` copy.
+            reduce: sum over each query's pairs (eq. 1). ``False`` returns every pair's own term
+                ``W (f_theta * f_phi) + b`` ``[P, out_dim]``, for a domain that shapes each pair's force
+                (e.g. a contact law) before summing.
+
+        Returns:
+            ``[B, n_query, out_dim]`` summed force (``b`` only where a query has no neighbour).
+        """
+        B = source.shape[0]
+        branch = self.branch(source)  # [B, M, H], once per object
+        if query is None:
+            trunk = self.trunk(pair)
+        else:
+            first, rest = self.trunk[0], self.trunk[1:]
+            fp = pair.shape[-1]
+            h = pair @ first.weight[:, :fp].T + (query @ first.weight[:, fp:].T)[b, q] + first.bias
+            trunk = rest(h)  # [P, H], once per interacting pair
+        prod = (trunk * branch[b, s]).float()  # [P, H]; summed in fp32 even under autocast
+        if not reduce:
+            return self.out(prod)
+        summed = prod.new_zeros(B * n_query, prod.shape[-1]).index_add_(0, b * n_query + q, prod)
+        return self.out(summed.view(B, n_query, -1))  # [B, n_query, out_dim]
 
     def _antisymmetric_sum(self, prod, b, q, s, mask) -> torch.Tensor:
         B, N = mask.shape[:2]

@@ -38,7 +38,9 @@ class TrainConfig:
     autocast_bf16: bool = False  # bf16 matmuls (CPU AMX / GPU); integration stays fp32
     seed: int = 0
     checkpoint_every: int = 10  # epochs
-    max_minutes: float = 0.0  # stop (with a checkpoint) after this wall time; 0 = no limit
+    max_minutes: float = 0.0  # stop (with a checkpoint, mid-epoch if need be) after this wall time; 0 = no limit
+    group: str = ""  # ctx key: batches are cut from a group-wise shuffled order (e.g. one task's segments
+    # together, so a vision model encodes each task's masks once per step); "" = plain shuffle
 
 
 def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -62,22 +64,45 @@ def evaluate_loss(model: nn.Module, segs: Trajectories, cfg: TrainConfig) -> flo
     model.eval()
     total, count = 0.0, 0
     for i in range(0, len(segs), cfg.batch_size):
-        b = segs.select(slice(i, i + cfg.batch_size))
+        b = segs.select(slice(i, i + cfg.batch_size)).compact()
         total += float(segment_loss(model, b, cfg)) * len(b)
         count += len(b)
     model.train()
     return total / max(count, 1)
 
 
+def epoch_order(segs: Trajectories, cfg: TrainConfig, epoch: int) -> torch.Tensor:
+    """Segment order of one epoch, fixed by (seed, epoch) so that a resumed run repeats it exactly.
+
+    With ``cfg.group`` the groups (values of ``ctx[cfg.group]``) are shuffled and each group's segments
+    follow each other in shuffled order; batches are consecutive runs of this order.
+    """
+    gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+    perm = torch.randperm(len(segs), generator=gen)
+    if not cfg.group:
+        return perm
+    if cfg.group not in segs.ctx:
+        raise KeyError(f"train.group={cfg.group!r} is not a context field; available: {sorted(segs.ctx)}")
+    key = segs.ctx[cfg.group].cpu()
+    if key.dim() != 1:
+        raise ValueError(f"train.group={cfg.group!r} must name a per-trajectory id [S], got shape {tuple(key.shape)}")
+    groups, inverse = torch.unique(key, return_inverse=True)
+    rank = torch.randperm(len(groups), generator=gen)[inverse]  # shuffled group order
+    return perm[torch.argsort(rank[perm], stable=True)]
+
+
 def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
         val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
-        progress: bool = True, until: int | None = None) -> dict[str, Any]:
+        progress: bool = True, until: int | None = None, until_step: int | None = None) -> dict[str, Any]:
     """Trains ``model`` on segments of ``train``; writes ``out_dir/last.pt`` (resumable) and ``best.pt``.
 
     ``until`` stops after that epoch (with a checkpoint) while the schedule still spans ``cfg.epochs``;
-    a later call with ``resume=True`` continues exactly where it stopped.
+    ``cfg.max_minutes`` stops at the first step past that wall time, mid-epoch included (as does
+    ``until_step``, a count of steps since the start of training). A later call with
+    ``resume=True`` continues exactly where it stopped (same batches, same schedule).
 
-    Returns the history: per-epoch train loss, validation loss where computed, wall time.
+    Returns the history: per-epoch train loss, validation loss where computed, wall time; after a
+    mid-epoch stop also ``resume_at`` (epoch, step) and ``stopped_wall_s``.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -88,7 +113,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch, eta_min=cfg.lr_min)
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
-    start_epoch, best, wall0 = 0, math.inf, 0.0
+    start_epoch, start_step, partial, best, wall0 = 0, 0, 0.0, math.inf, 0.0
     last = out_dir / "last.pt"
     if resume and last.exists():
         ck = read_checkpoint(last)
@@ -99,23 +124,25 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         start_epoch, history, best = ck["epoch"], ck["history"], ck["best_val"]
-        wall0 = history["wall_s"][-1] if history["wall_s"] else 0.0
+        start_step, partial = ck.get("step", 0), ck.get("partial_loss", 0.0)
+        wall0 = ck.get("wall_s", history["wall_s"][-1] if history["wall_s"] else 0.0)
     extra = {"train_config": to_dict(cfg), "meta": meta or {}}
 
-    def checkpoint(epoch: int) -> None:
+    def checkpoint(epoch: int, step: int = 0, partial_loss: float = 0.0) -> None:
         save_checkpoint(last, model, optimizer=opt.state_dict(), scheduler=sched.state_dict(), epoch=epoch,
-                        history=history, best_val=best, **extra)
+                        step=step, partial_loss=partial_loss, history=history, best_val=best,
+                        wall_s=time.perf_counter() - t0, **extra)
 
     t0 = time.perf_counter() - wall0
     model.train()
-    bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, disable=not progress,
-               desc="train", unit="epoch")
-    for epoch in bar:
-        gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)  # same order after a resume
-        perm = torch.randperm(len(segs), generator=gen).to(device)
-        total = 0.0
-        for i in range(steps_per_epoch):
-            batch = segs.select(perm[i * cfg.batch_size:(i + 1) * cfg.batch_size])
+    bar = tqdm(total=cfg.epochs * steps_per_epoch, initial=start_epoch * steps_per_epoch + start_step,
+               disable=not progress, desc="train", unit="step")
+    for epoch in range(start_epoch, cfg.epochs):
+        order = epoch_order(segs, cfg, epoch).to(device)
+        total = partial if epoch == start_epoch else 0.0
+        first = start_step if epoch == start_epoch else 0
+        for i in range(first, steps_per_epoch):
+            batch = segs.select(order[i * cfg.batch_size:(i + 1) * cfg.batch_size]).compact()
             loss = segment_loss(model, batch, cfg)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"training loss became {float(loss)} at epoch {epoch}, step {i}")
@@ -126,12 +153,21 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
             opt.step()
             sched.step()
             total += loss.item() * len(batch)
+            bar.update(1)
+            bar.set_postfix(epoch=epoch + 1, loss=f"{loss.item():.3g}")
+            late = bool(cfg.max_minutes and time.perf_counter() - t0 > 60 * cfg.max_minutes)
+            late |= until_step is not None and epoch * steps_per_epoch + i + 1 >= until_step
+            if late and i + 1 < steps_per_epoch:
+                checkpoint(epoch, i + 1, total)  # out of time mid-epoch: resume at the next step
+                bar.close()
+                return {**history, "resume_at": [epoch, i + 1], "stopped_wall_s": time.perf_counter() - t0}
         history["epoch"].append(epoch + 1)
         history["loss"].append(total / len(segs))
         history["wall_s"].append(time.perf_counter() - t0)
         done = epoch + 1 == cfg.epochs
         out_of_time = bool(cfg.max_minutes and history["wall_s"][-1] > 60 * cfg.max_minutes)
         out_of_time |= until is not None and epoch + 1 >= until
+        out_of_time |= until_step is not None and (epoch + 1) * steps_per_epoch >= until_step
         if (epoch + 1) % cfg.checkpoint_every == 0 or done or out_of_time:
             vl = evaluate_loss(model, val_segs, cfg) if val_segs is not None else history["loss"][-1]
             history["val_loss"].append((epoch + 1, vl))
@@ -139,7 +175,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
                 best = vl
                 save_checkpoint(out_dir / "best.pt", model, epoch=epoch + 1, val_loss=vl, **extra)
             checkpoint(epoch + 1)
-            bar.set_postfix(loss=f"{history['loss'][-1]:.3g}", val=f"{vl:.3g}")
+            bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")
         if out_of_time:
             break
+    bar.close()
     return history

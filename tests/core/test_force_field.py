@@ -64,3 +64,21 @@ def test_antisymmetric_field_obeys_the_third_law_and_conserves_momentum():
         _, v = sim.rollout(q0, v0, ctx, torch.linspace(0, 1, 6))
     p = (ctx["mass"][:, None, :, None] * v).sum(2)  # [B, T, 3]
     assert torch.allclose(p, p[:, :1].expand_as(p), atol=1e-4)
+
+
+def test_pair_list_with_query_features_equals_the_concatenated_trunk_input():
+    """Projecting a query's own features once per object and gathering them is exact."""
+    torch.manual_seed(1)
+    B, N, M, Fb, Fp, Fq = 2, 3, 5, 4, 6, 7
+    field = DeepONetField(Fb, Fp + Fq, 3, hidden=16, layers=3)
+    src, query = torch.randn(B, M, Fb), torch.randn(B, N, Fq)
+    b, q, s = torch.tensor([0, 0, 1, 1, 1]), torch.tensor([0, 0, 2, 1, 2]), torch.tensor([1, 4, 0, 3, 3])
+    pair = torch.randn(len(b), Fp)
+    got = field.forward_pairs(src, pair, b, q, s, N, query=query)
+    terms = field.forward_pairs(src, pair, b, q, s, N, query=query, reduce=False)  # [P, 3]
+    for (bi, qi) in {(0, 0), (1, 1), (1, 2)}:
+        sel = (b == bi) & (q == qi)
+        acc = (field.branch(src[bi, s[sel]]) * field.trunk(torch.cat([pair[sel], query[bi, q[sel]]], -1))).sum(0)
+        assert torch.allclose(got[bi, qi], field.out(acc), atol=1e-5)
+        assert torch.allclose(terms[sel].sum(0), field.out(acc) + (sel.sum() - 1) * field.out.bias, atol=1e-5)
+    assert torch.allclose(got[0, 1], field.out.bias)  # no neighbour: b only

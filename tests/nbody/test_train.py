@@ -1,4 +1,5 @@
 import json
+import math
 
 import pytest
 import torch
@@ -7,6 +8,7 @@ from nff_vision.cli.main import main
 from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.core.metrics import trajectory_metrics
 from nff_vision.core.registry import create_model
+from nff_vision.core.data import segments
 from nff_vision.core.train import TrainConfig, fit
 from nff_vision.domains.nbody.api import ExperimentConfig, backward_plan, evaluate, gradient_plan, newton_field, train
 from nff_vision.domains.nbody.data import load_trajectories
@@ -79,6 +81,18 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
     resumed = model()
     hist = fit(resumed, tr, cfg, tmp_path / "part", val=val, progress=False)
     assert hist["epoch"] == [1, 2, 3, 4]
+    for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
+        assert torch.allclose(a, b, atol=1e-6), k
+    # stopped in the middle of epoch 3 (as max_minutes does), then resumed: the same weights again
+    steps = math.ceil(len(segments(tr, cfg.segment)) / cfg.batch_size)
+    assert steps > 1
+    mid = model()
+    hist = fit(mid, tr, cfg, tmp_path / "mid", val=val, progress=False, until_step=2 * steps + 1)
+    assert hist["resume_at"] == [2, 1] and hist["epoch"] == [1, 2]
+    assert read_checkpoint(tmp_path / "mid" / "last.pt")["step"] == 1
+    resumed = model()
+    hist = fit(resumed, tr, cfg, tmp_path / "mid", val=val, progress=False)
+    assert hist["epoch"] == [1, 2, 3, 4] and "resume_at" not in hist
     for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
         assert torch.allclose(a, b, atol=1e-6), k
     with pytest.raises(ValueError, match="another training config"):

@@ -69,3 +69,31 @@ def test_brief_training_beats_nothing_moves_on_held_out_actions(one_template, tm
     assert np.isfinite(err).all() and still.mean() > 5  # the objects do move in the first second
     assert err.mean() < still.mean(), (err, still)
     assert res["iou"][:, 1].mean() > res["iou_static"][:, 1].mean()
+    # the CLI evaluates every rollout of a dataset and writes the per-frame table as JSON
+    import json
+
+    from nff_vision.cli.main import main
+
+    out = tmp_path / "eval.json"
+    assert main(["phyre", "evaluate", "--ckpt", str(ckpt), "--data", str(one_template.root), "--json", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    assert rep["rollouts"] == 12 and len(rep["center_err_median"]) == shard.images.shape[1]
+    assert 0 <= min(rep["diverged"]) and max(rep["diverged"]) <= 1
+    assert main(["phyre", "evaluate", "--ckpt", str(ckpt), "--data", str(one_template.root), "--held-out"]) == 2
+
+
+def test_held_out_evaluation_needs_a_checkpoint_that_records_its_held_out_tasks(one_template, tmp_path):
+    from nff_vision.core.checkpoint import save_checkpoint
+    from nff_vision.core.registry import create_model
+
+    ckpt = tmp_path / "m.pt"
+    model = create_model("phyre_nff", PhyreNFFConfig(hidden=16))
+    save_checkpoint(ckpt, model)
+    with pytest.raises(ValueError, match="records no held-out tasks"):
+        api.held_out_shards(ckpt, one_template)
+    save_checkpoint(ckpt, model, meta={"val_task_ids": ["00002:999"]})
+    with pytest.raises(ValueError, match="00002:999"):
+        api.held_out_shards(ckpt, one_template)
+    task = one_template.entries[0]["task"]
+    save_checkpoint(ckpt, model, meta={"val_task_ids": [task]})
+    assert api.held_out_shards(ckpt, one_template) == [0]

@@ -61,7 +61,8 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
         val_idx = [i for i in val_idx if i in shards]
     return train_on_shards((ds.shard(i) for i in tr_idx), out_dir, exp, (ds.shard(i) for i in val_idx),
                            progress, device, dt=ds.config.stride / 60.0,
-                           meta={"data": str(data_dir), "train_tasks": len(tr_idx), "val_tasks": len(val_idx)})
+                           meta={"data": str(data_dir), "train_tasks": len(tr_idx), "val_tasks": len(val_idx),
+                                 "val_task_ids": [ds.entries[i]["task"] for i in val_idx]})
 
 
 def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, val_shards=(), progress: bool = True,
@@ -79,7 +80,7 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
     final = Path(out_dir) / "model.pt"
     model.force.bank = None  # data, not model: rebuilt from whatever scenes the model is applied to
     save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
-                    meta={**meta, "n_train": len(tr), "wall_s": hist["wall_s"][-1]})
+                    meta={**meta, "n_train": len(tr), "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1])})
     return final
 
 
@@ -128,17 +129,43 @@ def evaluate_shard(model, shard: Shard) -> dict[str, np.ndarray]:
     return out
 
 
+def held_out_shards(ckpt: str | os.PathLike, ds: PhyreDataset) -> list[int]:
+    """Shards of ``ds`` whose tasks the checkpoint's training run held out for validation (new tasks of the
+    templates it trained on: the within-template test)."""
+    from ...core.checkpoint import read_checkpoint
+
+    ids = read_checkpoint(ckpt).get("meta", {}).get("val_task_ids")
+    if not ids:
+        raise ValueError(f"{ckpt} records no held-out tasks (it was not trained by `nff phyre train`)")
+    tasks = [e["task"] for e in ds.entries]
+    missing = [t for t in ids if t not in tasks]
+    if missing:
+        raise ValueError(f"held-out tasks {missing[:3]} of {ckpt} are not in {ds.root}")
+    return [tasks.index(t) for t in ids]
+
+
 def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[int] | None = None,
-             progress: bool = True) -> dict[str, list[float]]:
-    """Centre error and IoU per frame (mean over rollouts), model and "nothing moves", on ``shards``."""
+             progress: bool = True, held_out: bool = False) -> dict[str, list[float]]:
+    """Centre error (mean and median over rollouts) and IoU (mean) per frame, model and "nothing moves", and
+    the fraction of diverged rollouts, on ``shards`` (or on the tasks the checkpoint's training held out, with
+    ``held_out``)."""
     from tqdm import tqdm
 
     model = load_model(ckpt).eval()
     ds = PhyreDataset(data_dir)
+    if held_out:
+        shards = held_out_shards(ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
     rows = [evaluate_shard(model, ds.shard(i)) for i in tqdm(shards, desc="evaluate", disable=not progress)]
-    res = {k: np.nanmean(np.concatenate([r[k] for r in rows]), 0).tolist() for k in rows[0]}
-    res["rollouts"] = int(sum(len(r["iou"]) for r in rows))
+    cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}  # [rollouts, T]
+    res = {k: np.nanmean(v, 0).tolist() for k, v in cat.items()}
+    res["center_err_median"] = np.nanmedian(cat["center_err"], 0).tolist()
+    res["center_err_static_median"] = np.nanmedian(cat["center_err_static"], 0).tolist()
+    alive = ~np.isnan(cat["center_err"])
+    # rollouts whose predicted objects left the scene on average (> 256 px off): a diverged integration
+    res["diverged"] = ((cat["center_err"] > 256) & alive).sum(0) / np.maximum(alive.sum(0), 1)
+    res["diverged"] = res["diverged"].tolist()
+    res["rollouts"] = int(len(cat["iou"]))
     return res
 
 

@@ -1,11 +1,15 @@
 """The vision NFF for PHYRE: mask embeddings → DeepONet forces and torques → rigid-body integration.
 
 Every object is a rigid body with state ``q = (x, y, ρθ)``, ``qd = (vx, vy, ρω)`` (see ``states``). Its
-shape enters only through the embedding of its canonical mask (``vision.encoder.MaskEncoder``), computed
-once per object and rollout. The force on a movable object is the DeepONet sum (eq. 1) over its
-neighbours — other objects whose extents come within ``contact_margin``, and the scene's four walls,
-which phyre does not draw but simulates — plus gravity. The network predicts force per unit mass (and
-torque per unit inertia), so small objects are not amplified by a division; static objects never move.
+shape enters through the embedding of its canonical mask (``vision.encoder.MaskEncoder``), computed once
+per object and rollout, and through the mask's contact geometry (``contact``): the branch sees the source
+object (kind, embedding, size, orientation, velocity), the trunk sees the pair where they touch (gap,
+surface normal, contact point, relative velocity there) plus the query's own kind and embedding. The
+force on a movable object is the DeepONet sum (eq. 1) over its neighbours — objects and the scene's four
+walls (phyre simulates them but does not draw them) within ``contact_margin`` of its surface — plus
+gravity. Only those pairs are evaluated (a bounding-circle broad phase, then the exact gap). The network
+predicts force per unit mass (and torque per unit inertia), so small objects are not amplified by a
+division; static objects never move.
 """
 from __future__ import annotations
 
@@ -19,10 +23,12 @@ from ...core.force_field import DeepONetField
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
 from ...vision.encoder import MaskEncoder
+from . import contact
 from .states import MaskBank
 
 N_COLORS = 6  # red, green, blue, purple, gray, black
-N_WALLS = 4  # bottom, top, left, right
+N_WALLS = contact.N_WALLS  # bottom, top, left, right
+PAIR_FEATURES = 20  # relative position, contact gap/normal/arm, contact velocity, both orientations
 
 
 @dataclasses.dataclass
@@ -37,6 +43,9 @@ class PhyreNFFConfig:
     # initial value of the learned vertical acceleration (scene units / s²): phyre's balls fall 59.8 px/s
     # faster after 1 s of free fall (tests/phyre/test_model.py measures it), i.e. -0.234 scene units / s²
     gravity: float = -0.234
+    # the network's outputs are multiplied by this (scene units / s²): contacts stop objects moving at
+    # ~0.5 scene units / s within ``contact_margin``, ~10x gravity, so unit outputs are contact-sized
+    force_scale: float = 2.0
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -45,7 +54,7 @@ class PhyreNFFConfig:
 
 
 class PhyreForce(nn.Module):
-    """Generalised force ``[B, N, 3]`` on every object from mask embeddings and states."""
+    """Generalised force ``[B, N, 3]`` on every object from mask embeddings, contact geometry and states."""
 
     def __init__(self, cfg: PhyreNFFConfig):
         super().__init__()
@@ -53,9 +62,12 @@ class PhyreForce(nn.Module):
         self.encoder = MaskEncoder(cfg.channels, backend=cfg.encoder_backend)
         E = self.encoder.out_dim
         kinds = N_COLORS + N_WALLS
-        self.branch_in = kinds + E + 2 + 5  # kind, embedding, log area, extent, cos, sin, ω, vx, vy
-        self.trunk_in = 13 + (kinds + E + 2) + 1  # relative state and gap, query kind/shape/size, source size
-        self.field = DeepONetField(self.branch_in, self.trunk_in, 3, hidden=cfg.hidden, layers=cfg.layers)
+        self.static_in = kinds + E + 2  # kind, embedding, log area, extent
+        self.branch_in = self.static_in + 5  # ... cos, sin, ω, vx, vy
+        self.field = DeepONetField(self.branch_in, PAIR_FEATURES + self.static_in, 3, hidden=cfg.hidden,
+                                   layers=cfg.layers)
+        with torch.no_grad():  # contacts start soft: softplus(-3) * force_scale ≈ 0.1 scene units / s²
+            self.field.out.bias[0] = -3.0
         self.gravity = nn.Parameter(torch.tensor(float(cfg.gravity)))
         self.bank: MaskBank | None = None
 
@@ -70,53 +82,111 @@ class PhyreForce(nn.Module):
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         B, N = q.shape[:2]
-        dev = q.device
-        rho = ctx["extent"]  # [B, N]
+        obj = self.objects(q, qd, ctx)
+        pr = self.touching_pairs(q, qd, ctx, obj)
+        b, qi, si = pr["b"], pr["q"], pr["s"]
+        # only sources that take part in a pair go through the branch network
+        used, s_idx = torch.unique(b * (N + N_WALLS) + si, return_inverse=True)
+        src = obj["source"].view(-1, obj["source"].shape[-1])[used][None]  # [1, U, Fb]
+        raw = self.field.forward_pairs(src, pr["features"], torch.zeros_like(b), b * N + qi, s_idx, B * N,
+                                       query=obj["static"].view(1, B * N, -1), reduce=False)  # [P, 3]
+        return self.contact_law(raw, pr, obj, ctx)
+
+    def objects(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Per-object quantities ``[B, N]``, the query features ``static`` ``[B, N, Fs]`` and the branch input
+        ``source`` ``[B, N + 4, Fb]`` (objects, then the four walls, which are sources only)."""
+        B = q.shape[0]
+        rho = ctx["extent"]
         phi = q[..., 2] / rho - ctx["theta0"]  # rotation since frame 0 (the canonical mask's pose)
         omega = qd[..., 2] / rho
+        cos, sin = phi.cos(), phi.sin()
         kind = torch.nn.functional.one_hot((ctx["color"] - 1).clamp(min=0), N_COLORS + N_WALLS).float()
-        obj = torch.cat([kind, ctx["emb"], ctx["log_area"][..., None], rho[..., None], phi.cos()[..., None],
-                         phi.sin()[..., None], omega[..., None], qd[..., :2]], -1)  # [B, N, Fb]
-        # the four walls as extra sources: no shape, no motion, at the query's projection onto them
-        walls = torch.zeros(B, N_WALLS, obj.shape[-1], device=dev)
-        walls[..., N_COLORS + torch.arange(N_WALLS)] = torch.eye(N_WALLS, device=dev)
-        source = torch.cat([obj, walls], 1)  # [B, M, Fb], M = N + 4
+        static = torch.cat([kind, ctx["emb"], ctx["log_area"][..., None], rho[..., None]], -1)
+        obj = torch.cat([static, cos[..., None], sin[..., None], omega[..., None], qd[..., :2]], -1)
+        walls = torch.zeros(B, N_WALLS, obj.shape[-1], device=q.device)
+        walls[..., N_COLORS + torch.arange(N_WALLS)] = torch.eye(N_WALLS, device=q.device)
+        return {"rho": rho, "omega": omega, "cos": cos, "sin": sin, "static": static,
+                "source": torch.cat([obj, walls], 1)}
+
+    def touching_pairs(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
+                       obj: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Pairs ``(b, q, s)`` whose surfaces are within ``contact_margin`` (source ``s >= N``: a wall), their
+        contact frame (``normal``, ``tangent``, ``arm``) and trunk features ``[P, PAIR_FEATURES]``."""
+        N = q.shape[1]
+        rho, omega, cos, sin = obj["rho"], obj["omega"], obj["cos"], obj["sin"]
         pos = q[..., :2]
-        wall_pos = torch.stack([torch.stack([pos[..., 0], torch.zeros_like(pos[..., 0])], -1),
-                                torch.stack([pos[..., 0], torch.ones_like(pos[..., 0])], -1),
-                                torch.stack([torch.zeros_like(pos[..., 1]), pos[..., 1]], -1),
-                                torch.stack([torch.ones_like(pos[..., 1]), pos[..., 1]], -1)], 2)  # [B, N, 4, 2]
-        src_pos = torch.cat([pos[:, None].expand(B, N, N, 2), wall_pos], 2)  # [B, Nq, M, 2]
-        zeros = torch.zeros(B, N_WALLS, device=dev)
-        src_vel = torch.cat([qd[..., :2], torch.zeros(B, N_WALLS, 2, device=dev)], 1)  # [B, M, 2]
-        src_rho = torch.cat([rho, zeros], 1)
-        src_omega = torch.cat([omega, zeros], 1)
-        src_phi = torch.cat([phi, zeros], 1)
-        d = pos[:, :, None] - src_pos  # [B, Nq, M, 2] query minus source
-        dist = d.norm(dim=-1, keepdim=True)
-        gap = dist - rho[:, :, None, None] - src_rho[:, None, :, None]
-        M = N + N_WALLS
-        ex = lambda t: t[:, :, None].expand(B, N, M, t.shape[-1])  # noqa: E731 - query features per pair
-        es = lambda t: t[:, None].expand(B, N, M, t.shape[-1])  # noqa: E731 - source features per pair
-        query = obj[..., :N_COLORS + N_WALLS + ctx["emb"].shape[-1] + 2]  # kind, embedding, log area, ρ
-        pair = torch.cat([d, dist, ex(qd[..., :2]) - es(src_vel), ex(phi.cos()[..., None]), ex(phi.sin()[..., None]),
-                          ex(omega[..., None]), es(src_omega[..., None]), es(src_phi.cos()[..., None]),
-                          es(src_phi.sin()[..., None]), gap, gap.clamp(max=0), ex(query), es(src_rho[..., None])],
-                         -1)  # [B, Nq, M, Fp]
-        valid = ctx["valid"]
-        src_valid = torch.cat([valid, torch.ones(B, N_WALLS, dtype=torch.bool, device=dev)], 1)
-        near = gap[..., 0] < self.cfg.contact_margin
-        self_pair = torch.eye(N, M, dtype=torch.bool, device=dev)[None]
-        mask = (ctx["movable"] > 0)[:, :, None] & src_valid[:, None, :] & near & ~self_pair  # [B, N, M]
-        # DeepONetField expects square [B, M, M] masks: walls are sources only
-        sq = torch.zeros(B, M, M, dtype=torch.bool, device=dev)
-        sq[:, :N] = mask
-        pair_sq = torch.zeros(B, M, M, pair.shape[-1], device=dev, dtype=pair.dtype)
-        pair_sq[:, :N] = pair
-        acc = self.field(source, pair_sq, sq)[:, :N]  # [B, N, 3] per unit mass / inertia
+        b, qi, si = self.candidates(pos, rho, ctx)
+        obj_s, is_wall, wall = si.clamp(max=N - 1), si >= N, (si - N).clamp(min=0)
+        q_pos = pos[b, qi]
+        on_wall = torch.stack([torch.where(wall < 2, q_pos[:, 0], (wall == 3).float()),
+                               torch.where(wall < 2, (wall == 1).float(), q_pos[:, 1])], -1)  # nearest wall point
+        s_pos = torch.where(is_wall[:, None], on_wall, pos[b, obj_s])
+        zero = torch.zeros_like(q_pos[:, 0])
+        s_cos = torch.where(is_wall, zero + 1, cos[b, obj_s])
+        s_sin = torch.where(is_wall, zero, sin[b, obj_s])
+        s_radius = ctx["radius"][b, obj_s]
+        s_kind = torch.where(is_wall, 2 + wall, (s_radius > 0).long())  # 0 SDF grid, 1 disc, 2-5 walls
+        geo = self.contact(q_pos, cos[b, qi], sin[b, qi], b, qi, s_pos, s_cos, s_sin, s_kind, s_radius,
+                           ctx["grid_id"][b, obj_s], ctx)
+        near = geo["gap"] < self.cfg.contact_margin  # narrow phase
+        b, qi, si, obj_s, is_wall, zero = b[near], qi[near], si[near], obj_s[near], is_wall[near], zero[near]
+        q_pos, s_pos, s_cos, s_sin = q_pos[near], s_pos[near], s_cos[near], s_sin[near]
+        n, arm, gap = geo["normal"][near], geo["arm"][near], geo["gap"][near, None] / self.cfg.contact_margin
+        s_vel = torch.where(is_wall[:, None], zero[:, None], qd[b, obj_s, :2])
+        s_omega = torch.where(is_wall, zero, omega[b, obj_s])
+        q_omega = omega[b, qi]
+        cross = lambda w, r: w[:, None] * torch.stack([-r[:, 1], r[:, 0]], -1)  # noqa: E731 - ω × r in 2-D
+        v_rel = qd[b, qi, :2] + cross(q_omega, arm) - s_vel - cross(s_omega, q_pos + arm - s_pos)  # at contact
+        tangent = torch.stack([-n[:, 1], n[:, 0]], -1)
+        d = q_pos - s_pos
+        features = torch.cat([d, d.norm(dim=-1, keepdim=True), gap, (-gap).clamp(min=0), n, arm, v_rel,
+                              (v_rel * n).sum(-1, keepdim=True), (v_rel * tangent).sum(-1, keepdim=True),
+                              cos[b, qi, None], sin[b, qi, None], q_omega[:, None], s_cos[:, None], s_sin[:, None],
+                              s_omega[:, None], torch.where(is_wall, zero, rho[b, obj_s])[:, None]], -1)
+        return {"b": b, "q": qi, "s": si, "normal": n, "tangent": tangent, "arm": arm, "features": features}
+
+    def contact_law(self, raw: torch.Tensor, pr: dict[str, torch.Tensor], obj: dict[str, torch.Tensor],
+                    ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Generalised force ``[B, N, 3]`` from every pair's DeepONet term ``raw`` ``[P, 3]``: repulsion along
+        the normal, friction along the tangent, both acting at the contact point (hence a torque), plus a
+        free torque per unit inertia; then gravity."""
+        B, N = obj["rho"].shape
+        b, qi, n, arm = pr["b"], pr["q"], pr["normal"], pr["arm"]
+        scale = self.cfg.force_scale
+        a = torch.nn.functional.softplus(raw[:, :1]) * scale * n + raw[:, 1:2] * scale * pr["tangent"]  # [P, 2]
+        m_over_i = (ctx["area"] / ctx["inertia"])[b, qi]
+        alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0]) + raw[:, 2] * scale / obj["rho"][b, qi]
+        per_pair = torch.cat([a, alpha[:, None]], -1)
+        acc = per_pair.new_zeros(B * N, 3).index_add_(0, b * N + qi, per_pair).view(B, N, 3)
         acc = acc + torch.stack([torch.zeros_like(self.gravity), self.gravity, torch.zeros_like(self.gravity)])
+        rho = obj["rho"]
         acc = acc * torch.stack([torch.ones_like(rho), torch.ones_like(rho), rho], -1)  # angle coordinate ρθ
         return acc * ctx["mass"]  # LearnedSimulator divides by the mass again
+
+    def contact(self, q_pos, q_cos, q_sin, b, qi, s_pos, s_cos, s_sin, s_kind, s_radius, s_grid, ctx):
+        """``contact.pair_contact`` for every pair; a disc query (one sample: its centre) is evaluated at one
+        point instead of ``K`` identical ones."""
+        radius = ctx["radius"][b, qi]
+        groups = [(radius > 0).nonzero()[:, 0], (radius <= 0).nonzero()[:, 0]]
+        parts = []
+        for idx, k in zip(groups, (1, ctx["points"].shape[2])):
+            parts.append(contact.pair_contact(q_pos[idx], q_cos[idx], q_sin[idx], ctx["points"][b[idx], qi[idx], :k],
+                                              radius[idx], s_pos[idx], s_cos[idx], s_sin[idx], s_kind[idx],
+                                              s_radius[idx], s_grid[idx], self.bank.sdf))
+        back = torch.argsort(torch.cat(groups))  # the pairs' original order
+        return {key: torch.cat([p[key] for p in parts])[back] for key in parts[0]}
+
+    def candidates(self, pos: torch.Tensor, rho: torch.Tensor, ctx: dict[str, torch.Tensor]):
+        """Broad phase: ``(b, q, s)`` of movable queries and the sources (objects, then walls) whose bounding
+        circles come within ``contact_margin`` of them."""
+        B, N = pos.shape[:2]
+        dist = (pos[:, :, None] - pos[:, None]).norm(dim=-1)  # [B, N, N]
+        near = dist - rho[:, :, None] - rho[:, None] < self.cfg.contact_margin
+        near &= ctx["valid"][:, None] & ~torch.eye(N, dtype=torch.bool, device=pos.device)
+        to_wall = torch.stack([pos[..., 1], 1 - pos[..., 1], pos[..., 0], 1 - pos[..., 0]], -1)  # [B, N, 4]
+        near = torch.cat([near, to_wall - rho[..., None] < self.cfg.contact_margin], 2)
+        near &= (ctx["movable"] > 0)[:, :, None]
+        return near.nonzero(as_tuple=True)
 
 
 class PhyreSimulator(LearnedSimulator):
@@ -140,7 +210,10 @@ class PhyreSimulator(LearnedSimulator):
         out["theta0"] = ctx["theta0"] if "theta0" in ctx else q0[..., 2] / extent
         out["valid"] = ctx.get("valid", torch.ones_like(ids, dtype=torch.bool))
         out["mass"] = torch.stack([area, area, inertia], -1).clamp(min=1e-9)
+        out["area"], out["inertia"] = area.clamp(min=1e-9), inertia.clamp(min=1e-12)
         out["emb"] = self.force.embed(ids)
+        out["radius"], out["grid_id"] = bank.radius[cpu].to(q0.device), bank.grid_id[cpu].to(q0.device)
+        out["points"] = bank.points[cpu].to(q0.device)
         return out
 
     def rollout(self, q0, qd0, ctx, times):

@@ -21,7 +21,9 @@ import torch
 
 from ...core.data import Trajectories
 from ...vision.encoder import SparseMasks
+from . import contact
 from .dataset import PhyreDataset, Shard
+from .masks import ObjectShapes
 
 SCENE = 256.0  # px per scene unit
 CANVAS = 512
@@ -30,12 +32,17 @@ STATIC_COLORS = (4, 6)  # purple, black
 
 @dataclasses.dataclass
 class MaskBank:
-    """Distinct canonical masks: ``coords`` ``[P, 3]`` (mask id, row, col) on a 512² canvas."""
+    """Distinct canonical masks: ``coords`` ``[P, 3]`` (mask id, row, col) on a 512² canvas, and their contact
+    geometry (``contact``): a signed distance grid per non-disc mask, boundary samples, disc radii."""
 
     coords: torch.Tensor
     area: torch.Tensor  # [M] scene units²
     inertia: torch.Tensor  # [M] second moment of area about the centre of mass (scene units⁴)
     extent: torch.Tensor  # [M] largest pixel distance from the centre of mass (scene units)
+    radius: torch.Tensor  # [M] disc radius (scene units), 0 for other shapes
+    grid_id: torch.Tensor  # [M] row of ``sdf`` (0 for discs, which use the exact formula)
+    sdf: torch.Tensor  # [G, 128, 128] float16 signed distance grids (contact.mask_sdf)
+    points: torch.Tensor  # [M, K, 2] body-frame boundary samples (a disc: its centre, K times)
 
     def __len__(self) -> int:
         return len(self.area)
@@ -58,9 +65,14 @@ class BankBuilder:
         self.keys: dict[tuple, int] = {}
         self.coords: list[np.ndarray] = []
         self.stats: list[tuple[float, float, float]] = []
+        self.radius: list[float] = []
+        self.grid_id: list[int] = []
+        self.sdf: list[np.ndarray] = [np.zeros((contact.GRID, contact.GRID), np.float16)]  # row 0: unused
+        self.points: list[np.ndarray] = []
 
-    def add(self, key: tuple, mask: np.ndarray, com_px: np.ndarray) -> int:
-        """``mask`` [256, 256] bool (row 0 at the bottom), centre of mass ``com_px`` (x, y)."""
+    def add(self, key: tuple, mask: np.ndarray, com_px: np.ndarray, disc_radius: float = 0.0) -> int:
+        """``mask`` [256, 256] bool (row 0 at the bottom), centre of mass ``com_px`` (x, y); ``disc_radius`` (px)
+        when the object is a disc centred at ``com_px``."""
         if key in self.keys:
             return self.keys[key]
         rows, cols = np.nonzero(mask)
@@ -73,13 +85,37 @@ class BankBuilder:
         cc = np.clip(np.floor(dx).astype(int) + off, 0, CANVAS - 1)
         idx = len(self.coords)
         self.coords.append(np.stack([np.full_like(rr, idx), rr, cc], 1))
+        self.radius.append(disc_radius / SCENE)
+        if disc_radius > 0:
+            self.grid_id.append(0)
+            self.points.append(np.zeros((contact.K_POINTS, 2), np.float32))
+        else:
+            canvas = np.zeros((CANVAS, CANVAS), bool)
+            canvas[rr, cc] = True
+            self.grid_id.append(len(self.sdf))
+            self.sdf.append(contact.mask_sdf(canvas))
+            self.points.append(contact.boundary_points(rows, cols, com_px, mask.shape))
         self.keys[key] = idx
         return idx
 
     def build(self) -> MaskBank:
         coords = torch.from_numpy(np.concatenate(self.coords).astype(np.int32))
         area, inertia, extent = (torch.tensor(v, dtype=torch.float32) for v in zip(*self.stats))
-        return MaskBank(coords, area, inertia, extent.clamp(min=1.0 / SCENE))
+        return MaskBank(coords, area, inertia, extent.clamp(min=1.0 / SCENE),
+                        radius=torch.tensor(self.radius, dtype=torch.float32),
+                        grid_id=torch.tensor(self.grid_id, dtype=torch.long),
+                        sdf=torch.from_numpy(np.stack(self.sdf)),
+                        points=torch.from_numpy(np.stack(self.points)))
+
+
+def disc_radii(shapes: ObjectShapes) -> np.ndarray:
+    """``[N]`` radius (px) of every object that is a single circle, 0 for the others."""
+    out = np.zeros(shapes.n_objects)
+    for n in range(shapes.n_objects):
+        radii = shapes.radii(n)
+        if len(radii) == 1 and not shapes.polygons(n):
+            out[n] = radii[0]
+    return out
 
 
 def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> dict[str, np.ndarray]:
@@ -90,9 +126,10 @@ def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> 
     for k in range(K):
         masks = shard.masks(k, slice(0, 1))[0]  # [N, 256, 256] at frame 0
         com = shard.features[k, 0, :, :2].astype(np.float64) * SCENE
+        discs = disc_radii(shard.shapes(k))
         for n in range(N):
             key = ("ball", float(shard.ball_radius[k])) if n == N - 1 else (shard.task, n)
-            obj_id[k, n] = bank.add(key, masks[n], com[n])
+            obj_id[k, n] = bank.add(key, masks[n], com[n], discs[n])
     extent = np.array([bank.stats[i][2] for i in obj_id.ravel()], np.float64).reshape(K, 1, N)
     theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)  # [K, T, N]
     q = np.concatenate([shard.features[..., :2].astype(np.float64), (theta * extent)[..., None]], -1)
@@ -116,12 +153,13 @@ def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
     """Rollouts of ``shards`` as padded ``Trajectories`` (``dt`` s between frames) and their mask bank.
 
     ctx: ``obj_id`` [S, N] bank rows, ``color`` [S, N] phyre colour codes, ``movable`` [S, N],
-    ``theta0`` [S, N] angle at frame 0, ``status`` [S] (1 solved, -1 not).
+    ``theta0`` [S, N] angle at frame 0, ``status`` [S] (1 solved, -1 not), ``task`` [S] index of the shard.
     """
     bank = bank or BankBuilder()
-    parts, tasks = [], []
+    parts, tasks, task_idx = [], [], []
     for sh in shards:
         parts.append(shard_states(sh, bank))
+        task_idx.append(np.full(len(sh), len(parts) - 1))
         tasks += [sh.task] * len(sh)
     if not parts:
         raise ValueError("no rollouts to load")
@@ -139,7 +177,8 @@ def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
            "color": torch.from_numpy(color.astype(np.int64)),
            "movable": torch.from_numpy(valid & ~np.isin(color, STATIC_COLORS)).float(),
            "theta0": torch.from_numpy(cat("theta0", 1)).float(),
-           "status": torch.from_numpy(np.concatenate([p["status"] for p in parts]).astype(np.int64))}
+           "status": torch.from_numpy(np.concatenate([p["status"] for p in parts]).astype(np.int64)),
+           "task": torch.from_numpy(np.concatenate(task_idx))}
     traj = Trajectories(torch.from_numpy(cat("q", 2)).float(), torch.from_numpy(cat("qd", 2)).float(),
                         torch.from_numpy(np.concatenate([p["length"] for p in parts]).astype(np.int64)),
                         torch.from_numpy(valid), dt, ctx)

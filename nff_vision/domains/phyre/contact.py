@@ -1,0 +1,119 @@
+"""Contact geometry from object masks: signed distance fields, boundary samples, and the gap between objects.
+
+The force between two rigid objects is decided where they touch. Rather than asking a network to work out
+from a pooled mask embedding where a bar's surface is, every canonical mask (see ``states``) also gets
+
+- a signed distance field (SDF) on a coarse grid over its 512 × 512 canvas (``CELL`` px per cell, negative
+  inside), in its own body frame; discs use the exact formula instead, with no grid;
+- ``K`` boundary samples (farthest-point sampled outline pixels, body frame), or, for a disc, its centre
+  with a pad of its radius.
+
+``pair_contact`` evaluates, for query/source pairs at their current poses, the smallest gap between the
+query's samples and the source's surface, the surface normal there and the contact point — the
+quantities a contact force depends on. The scene's four walls are sources too (phyre simulates them but
+does not draw them).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+CANVAS = 512
+CELL = 4
+GRID = CANVAS // CELL  # 128 cells a side
+K_POINTS = 12
+SCENE = 256.0
+N_WALLS = 4  # bottom, top, left, right
+
+
+def mask_sdf(canvas: np.ndarray) -> np.ndarray:
+    """``[GRID, GRID]`` float16 signed distance (scene units) sampled at every ``CELL``-th pixel centre of a
+    ``[512, 512]`` bool canvas; the surface lies half a pixel outside the outermost pixel centres."""
+    outside = ndimage.distance_transform_edt(~canvas)
+    inside = ndimage.distance_transform_edt(canvas)
+    sdf = np.where(canvas, 0.5 - inside, outside - 0.5)
+    c = CELL // 2
+    return (sdf[c::CELL, c::CELL] / SCENE).astype(np.float16)
+
+
+def boundary_points(rows: np.ndarray, cols: np.ndarray, com_px: np.ndarray, mask_shape: tuple[int, int],
+                    k: int = K_POINTS) -> np.ndarray:
+    """``[k, 2]`` body-frame (x, y) offsets in scene units of ``k`` outline pixels spread by farthest-point
+    sampling, starting from the pixel farthest from the centre of mass."""
+    m = np.zeros(mask_shape, bool)
+    m[rows, cols] = True
+    edge = m & ~ndimage.binary_erosion(m)
+    r, c = np.nonzero(edge)
+    pts = np.stack([c + 0.5 - com_px[0], r + 0.5 - com_px[1]], 1)
+    if len(pts) == 0:
+        return np.zeros((k, 2), np.float32)
+    chosen = [int(np.argmax((pts ** 2).sum(1)))]
+    d = ((pts - pts[chosen[0]]) ** 2).sum(1)
+    for _ in range(k - 1):
+        chosen.append(int(np.argmax(d)))
+        d = np.minimum(d, ((pts - pts[chosen[-1]]) ** 2).sum(1))
+    return (pts[chosen] / SCENE).astype(np.float32)
+
+
+def rotate(v: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """Rotates vectors ``[..., 2]`` by the angle with the given cosine and sine (broadcast to ``[...]``)."""
+    return torch.stack([cos * v[..., 0] - sin * v[..., 1], sin * v[..., 0] + cos * v[..., 1]], -1)
+
+
+def grid_sdf(sdf: torch.Tensor, grid_id: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Bilinear SDF value ``[...]`` and gradient ``[..., 2]`` of grids ``sdf[grid_id]`` at body-frame points
+    ``p`` ``[..., 2]`` (scene units); points off the canvas read its border."""
+    u = (p[..., 0] * SCENE + CANVAS / 2 - CELL / 2 - 0.5) / CELL  # continuous column index
+    v = (p[..., 1] * SCENE + CANVAS / 2 - CELL / 2 - 0.5) / CELL
+    u = u.clamp(0, GRID - 1 - 1e-4)
+    v = v.clamp(0, GRID - 1 - 1e-4)
+    u0, v0 = u.floor().long(), v.floor().long()
+    fu, fv = u - u0, v - v0
+    flat = sdf.view(sdf.shape[0], -1)
+    base = grid_id * GRID * GRID
+
+    def at(dv: int, du: int) -> torch.Tensor:
+        return flat.view(-1)[base + (v0 + dv) * GRID + (u0 + du)].float()
+
+    a, b_, c, d = at(0, 0), at(0, 1), at(1, 0), at(1, 1)
+    value = (1 - fv) * ((1 - fu) * a + fu * b_) + fv * ((1 - fu) * c + fu * d)
+    scale = SCENE / CELL  # grid cells per scene unit
+    gx = ((1 - fv) * (b_ - a) + fv * (d - c)) * scale
+    gy = ((1 - fu) * (c - a) + fu * (d - b_)) * scale
+    return value, torch.stack([gx, gy], -1)
+
+
+def pair_contact(q_pos: torch.Tensor, q_cos: torch.Tensor, q_sin: torch.Tensor, q_points: torch.Tensor,
+                 q_pad: torch.Tensor, s_pos: torch.Tensor, s_cos: torch.Tensor, s_sin: torch.Tensor,
+                 s_kind: torch.Tensor, s_radius: torch.Tensor, s_grid: torch.Tensor, sdf: torch.Tensor
+                 ) -> dict[str, torch.Tensor]:
+    """Contact between P query/source pairs (all inputs ``[P, ...]``, world frame, scene units).
+
+    Query: centre ``q_pos`` [P, 2], rotation since its canonical pose (cos, sin) [P], body-frame samples
+    ``q_points`` [P, K, 2] and pad [P] (a disc is its centre padded by its radius). Source: centre, rotation,
+    ``s_kind`` [P] (0 grid SDF ``sdf[s_grid]``, 1 disc of ``s_radius``, 2-5 bottom/top/left/right wall).
+
+    Returns ``gap`` [P] (negative when overlapping), unit ``normal`` [P, 2] pointing from the source towards
+    the query, and ``arm`` [P, 2], the contact point relative to the query's centre.
+    """
+    world = q_pos[:, None] + rotate(q_points, q_cos[:, None], q_sin[:, None])  # [P, K, 2]
+    rel = world - s_pos[:, None]
+    local = rotate(rel, s_cos[:, None], -s_sin[:, None])  # source body frame
+    g_val, g_grad = grid_sdf(sdf, s_grid[:, None].expand(local.shape[:2]), local)
+    g_grad = rotate(g_grad, s_cos[:, None], s_sin[:, None])  # back to the world frame
+    r = rel.norm(dim=-1).clamp(min=1e-6)
+    d_val, d_grad = r - s_radius[:, None], rel / r[..., None]
+    x, y = world[..., 0], world[..., 1]
+    walls = torch.stack([y, 1 - y, x, 1 - x], -1)  # [P, K, 4]
+    w_grad = torch.tensor([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]], device=world.device)
+    kind = s_kind[:, None].expand(local.shape[:2])
+    wall_idx = (kind - 2).clamp(0, N_WALLS - 1)
+    value = torch.where(kind == 0, g_val, torch.where(kind == 1, d_val, walls.gather(-1, wall_idx[..., None])[..., 0]))
+    grad = torch.where((kind == 0)[..., None], g_grad, torch.where((kind == 1)[..., None], d_grad, w_grad[wall_idx]))
+    best = value.argmin(1)  # [P] the query sample closest to the source
+    take = lambda t: t[torch.arange(len(best), device=t.device), best]  # noqa: E731
+    normal = take(grad)
+    normal = normal / normal.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+    arm = take(world) - q_pos - q_pad[:, None] * normal
+    return {"gap": take(value) - q_pad, "normal": normal, "arm": arm}

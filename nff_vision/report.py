@@ -1,0 +1,47 @@
+"""Helpers for the scripts that write docs/RESULTS.md and model cards: the machine, peak memory, sections."""
+from __future__ import annotations
+
+import os
+import platform
+import re
+from pathlib import Path
+
+from .io import atomic_path
+
+
+def cpu_name() -> str:
+    """The CPU model, as /proc/cpuinfo names it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> str:
+    """``<cpu>, <n> threads, no GPU`` (or the GPU's name)."""
+    import torch
+
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    return f"{cpu_name()}, {os.cpu_count()} threads, {gpu}"
+
+
+def peak_rss_gib(time_log: str | os.PathLike | None) -> float | None:
+    """Peak resident memory from a ``/usr/bin/time -v`` log, in GiB."""
+    if not time_log or not Path(time_log).exists():
+        return None
+    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", Path(time_log).read_text())
+    return int(m[1]) / 2 ** 20 if m else None
+
+
+def replace_section(path: str | os.PathLike, name: str, block: str) -> None:
+    """Rewrites the text between ``<!-- name:begin -->`` and ``<!-- name:end -->`` of ``path`` atomically."""
+    text = Path(path).read_text()
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    if begin not in text or end not in text:
+        raise ValueError(f"{path} has no {begin} ... {end} markers")
+    new = re.sub(f"({re.escape(begin)}\n).*?(\n{re.escape(end)})", lambda m: m[1] + block + m[2], text, flags=re.S)
+    with atomic_path(path) as tmp:
+        tmp.write_text(new)
