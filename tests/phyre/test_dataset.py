@@ -43,6 +43,14 @@ def test_protocol_plan(tiny):
     assert not set(default) & set(fold["test"])  # train + dev only
     assert plan_tasks(fold, GenerateConfig()) == default  # deterministic
     assert tiny.manifest["tasks"] == plan_tasks(fold, TINY)
+    # the within-template setup plans the same way: 20 of its templates, tasks of its train + dev split only
+    with PhyreWorker() as w:
+        within = w.get_fold("ball_within_template", 1)
+    plan = plan_tasks(within, GenerateConfig(setup="ball_within_template"))
+    assert len(plan) == 400 and len({t.split(":")[0] for t in plan}) == 20
+    assert not set(plan) & set(within["test"])
+    test_plan = plan_tasks(within, GenerateConfig(setup="ball_within_template", split="test", tasks_per_template=5))
+    assert set(test_plan) <= set(within["test"]) and len(test_plan) == 100
 
 
 def test_shards_hold_balanced_padded_rollouts(tiny):
