@@ -1,7 +1,8 @@
-"""Shared CLI helpers: printing a metrics table and writing ``--json``."""
+"""Shared CLI helpers: the ``train`` verb's options, printing a metrics table and writing ``--json``."""
 from __future__ import annotations
 
-from typing import Any
+import argparse
+from typing import Any, Callable
 
 from ..io import write_json
 
@@ -18,3 +19,16 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
     if json_path:
         write_json(json_path, results)
         print(f"wrote {json_path}")
+
+
+def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
+                     func: Callable[[argparse.Namespace], None]) -> argparse.ArgumentParser:
+    """The ``train`` verb every domain has: data and run directories, an experiment JSON, overrides, device."""
+    t = verbs.add_parser("train", help=help)
+    t.add_argument("--data", default=data)
+    t.add_argument("--out", default=out)
+    t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"e.g. {example}")
+    t.add_argument("--device", default="cpu")
+    t.set_defaults(func=func)
+    return t

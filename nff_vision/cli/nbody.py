@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import report
+from .common import add_train_parser, report
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -18,13 +18,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--overwrite", action="store_true")
     g.set_defaults(func=_generate)
 
-    t = v.add_parser("train", help="train a registered N-body model")
-    t.add_argument("--data", default="data/nbody")
-    t.add_argument("--out", default="runs/nbody")
-    t.add_argument("--config", default=None, help="experiment JSON (e.g. models/nbody/config.json)")
-    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="e.g. train.epochs=10 model.hidden=64")
-    t.add_argument("--device", default="cpu")
-    t.set_defaults(func=_train)
+    add_train_parser(v, "train a registered N-body model", "data/nbody", "runs/nbody", "models/nbody/config.json",
+                     "train.epochs=10 model.hidden=64", _train)
 
     e = v.add_parser("evaluate", help="Table 1 metrics: within [0,T], within [0,3T], cross")
     e.add_argument("--ckpt", default="models/nbody/nff.pt")

@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from .common import add_train_parser
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("phyre", help="PHYRE ball tier through the real simulator (Python 3.9 bridge)")
@@ -24,13 +26,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--limit", type=int, default=None, help="stop after this many new shards")
     g.set_defaults(func=_generate)
 
-    t = v.add_parser("train", help="train the vision NFF on a generated dataset")
-    t.add_argument("--data", default="data/generated/phyre/ball_cross_template_fold1")
-    t.add_argument("--out", default="runs/phyre")
-    t.add_argument("--config", default=None, help="experiment JSON (e.g. models/phyre/config.json)")
-    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="e.g. train.epochs=2")
-    t.add_argument("--device", default="cpu")
-    t.set_defaults(func=_train)
+    add_train_parser(v, "train the vision NFF on a generated dataset", "data/generated/phyre/ball_cross_template_fold1",
+                     "runs/phyre", "models/phyre/config.json", "train.epochs=2", _train)
 
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
     e.add_argument("--ckpt", default="models/phyre/nff.pt")
