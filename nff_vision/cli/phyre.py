@@ -127,8 +127,11 @@ def _field(args: argparse.Namespace) -> None:
     model = load_model(args.ckpt).eval()
     actions = field.grid_actions(args.grid, args.radius)
     panels, report = [], {}
+    tasks = [t for t in args.tasks.split(",") if t]
+    if not tasks:
+        raise ValueError(f"--tasks {args.tasks!r} names no task; give e.g. 00000:001,00002:197")
     with PhyreWorker() as w:
-        for task in [t for t in args.tasks.split(",") if t]:
+        for task in tasks:
             true, valid = field.true_field(w, task, actions, args.steps)
             if not valid.any():
                 raise ValueError(f"no grid point is a valid action on task {task}")

@@ -70,11 +70,11 @@ def grid_sdf(sdf: torch.Tensor, grid_id: torch.Tensor, p: torch.Tensor) -> tuple
     v = v.clamp(0, GRID - 1 - 1e-4)
     u0, v0 = u.floor().long(), v.floor().long()
     fu, fv = u - u0, v - v0
-    flat = sdf.view(sdf.shape[0], -1)
+    flat = sdf.reshape(-1)
     base = grid_id * GRID * GRID
 
     def at(dv: int, du: int) -> torch.Tensor:
-        return flat.view(-1)[base + (v0 + dv) * GRID + (u0 + du)].float()
+        return flat[base + (v0 + dv) * GRID + (u0 + du)].float()
 
     a, b_, c, d = at(0, 0), at(0, 1), at(1, 0), at(1, 1)
     value = (1 - fv) * ((1 - fu) * a + fu * b_) + fv * ((1 - fu) * c + fu * d)
