@@ -4,7 +4,7 @@ PY311 ?= python3.11
 VENV := .venv
 PHYRE_VENV := .venv-phyre
 
-.PHONY: setup test test-fast demo clean-venv
+.PHONY: setup test test-fast demo demo-nbody clean-venv
 
 setup: $(VENV)/.installed $(PHYRE_VENV)/.installed
 
@@ -30,6 +30,9 @@ test-fast: setup
 
 demo: setup
 	$(VENV)/bin/python scripts/demo.py
+
+demo-nbody: setup
+	$(VENV)/bin/python scripts/demo_nbody.py
 
 clean-venv:
 	rm -rf $(VENV) $(PHYRE_VENV)

@@ -1,6 +1,7 @@
 """PHYRE model cost, as ratios measured in one run: sparse vs dense mask encoder on real PHYRE masks, and
-the vision NFF's batched rollout of K candidate actions of one task against the real simulator's
-``simulate_action`` with images for the same actions.
+scoring K candidate actions of a task the way ``nff phyre plan`` does (placement, batched NFF rollout,
+analytic scorer, classifier), stage by stage, against the real simulator's ``simulate_action`` with images
+for the same actions.
 
     .venv/bin/python scripts/bench_phyre_model.py --data data/generated/phyre/ball_cross_template_fold1
 """
@@ -16,7 +17,9 @@ from nff_vision.core.checkpoint import load_model
 from nff_vision.core.registry import create_model
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import PhyreDataset, action_cache
-from nff_vision.domains.phyre.states import BankBuilder, shard_states
+from nff_vision.domains.phyre.api import predict_states
+from nff_vision.domains.phyre.goal import goal_gap, goal_score
+from nff_vision.domains.phyre.states import BankBuilder, candidate_states, shard_states
 from nff_vision.vision.encoder import MaskEncoder
 
 
@@ -34,7 +37,9 @@ def main() -> None:
     p.add_argument("--data", required=True)
     p.add_argument("--shards", type=int, default=10, help="shards whose masks feed the encoder benchmark")
     p.add_argument("--candidates", type=int, default=1000)
-    p.add_argument("--ckpt", default=None, help="a trained checkpoint (default: a fresh model; same cost)")
+    p.add_argument("--ckpt", default=None, help="a trained NFF checkpoint (default: a fresh model; same cost)")
+    p.add_argument("--classifier", default=None, help="a trained classifier (default: a fresh one; same cost)")
+    p.add_argument("--tasks", default="00000:001,00013:011", help="tasks whose candidates are scored")
     args = p.parse_args()
     torch.manual_seed(0)
     ds = PhyreDataset(args.data)
@@ -50,34 +55,51 @@ def main() -> None:
     print(f"encoder, {len(b)} real PHYRE object masks ({len(masks.coords)} pixels) on 512x512 canvases:")
     print(f"  sparse {t_sparse * 1e3:.1f} ms, dense {t_dense * 1e3:.1f} ms  ->  dense / sparse = {t_dense / t_sparse:.1f}x")
 
-    shard = ds.shard(0)
-    K = args.candidates
     model = (load_model(args.ckpt) if args.ckpt else create_model("phyre_nff", {})).eval()
-    bank2 = BankBuilder()
-    st = shard_states(shard, bank2)
-    model.attach(bank2.build())
-    rep = np.arange(K) % len(st["q"])
-    q0 = torch.from_numpy(st["q"][rep, 0]).float()
-    q0[:, -1, 0] = torch.rand(K) * 0.8 + 0.1  # candidates differ in where the ball is placed
-    ctx = {"obj_id": torch.from_numpy(st["obj_id"][rep]), "color": torch.from_numpy(st["color"][rep].astype(np.int64)),
-           "theta0": torch.from_numpy(st["theta0"][rep]).float(),
-           "movable": torch.from_numpy(~np.isin(st["color"][rep], (4, 6))).float()}
-    times = torch.arange(17, dtype=torch.float32)
-    with torch.no_grad():
-        t_model = best_of(lambda: model.rollout(q0, torch.zeros_like(q0), ctx, times), repeat=1)
+    clf = (load_model(args.classifier) if args.classifier else create_model("phyre_classifier", {})).eval()
     with PhyreWorker() as w:
-        handle, _, _ = w.init([shard.task])
-        acts = action_cache(w)[:K]
-        t0 = time.perf_counter()
-        roll = w.simulate(handle, 0, acts, need_images=True)
-        t_sim = time.perf_counter() - t0
-    valid = int((roll.statuses != 0).sum())
-    print(f"task {shard.task}: {K} candidate rollouts of 17 frames")
-    print(f"  NFF (batched, {model.integrator.method} step {model.integrator.step_size}, state only) "
-          f"{t_model / K * 1e3:.2f} ms / candidate")
-    print(f"  real phyre simulate_action with images: {t_sim / K * 1e3:.2f} ms / candidate ({valid} valid)")
-    print(f"  NFF / simulator = {t_model / t_sim:.1f}x   (target: <= 3x)")
+        cache = action_cache(w)[: args.candidates]
+        for task in args.tasks.split(","):
+            score_one_task(w, model, clf, task, cache)
 
+
+def score_one_task(w, model, clf, task: str, cache: np.ndarray) -> None:
+    """Every stage of scoring the candidates of one task (as ``nff phyre plan`` does) against the real
+    simulator's ``simulate_action`` with images for the same candidates."""
+    K = len(cache)
+    handle, _, _ = w.init([task])
+    t0 = time.perf_counter()
+    scene = w.candidates(handle, 0, cache)
+    t_place = time.perf_counter() - t0
+    bank = BankBuilder()
+    st = candidate_states(scene, bank, task)
+    V = len(st["index"])
+    t0 = time.perf_counter()
+    pred = predict_states(model, st, bank, 17, batch=500)
+    t_nff = time.perf_counter() - t0
+    b = bank.build()
+    t0 = time.perf_counter()
+    goal_score(goal_gap(b, st["obj_id"], st["color"][0], pred["com"], pred["rotation"]))
+    t_goal = time.perf_counter() - t0
+    clf.attach(b)
+    t0 = time.perf_counter()
+    clf.predict(torch.from_numpy(st["obj_id"]), torch.from_numpy(st["color"].astype(np.int64)),
+                torch.from_numpy(pred["com"]).float(), torch.from_numpy(pred["rotation"]).float())
+    t_clf = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    roll = w.simulate(handle, 0, cache, need_images=True)
+    t_sim = time.perf_counter() - t0
+    per = lambda t: t / K * 1e3  # noqa: E731 - ms per candidate (invalid ones included, as for the simulator)
+    total = t_place + t_nff + t_goal + t_clf
+    print(f"task {task}: {K} candidates ({V} valid, {len(st['obj_id'][0])} objects), 17 frames, ms / candidate:")
+    print(f"  placement (phyre's validity checks, no simulation)  {per(t_place):6.2f}")
+    print(f"  NFF batched rollout ({model.integrator.method} {model.integrator.step_size} s)       {per(t_nff):6.2f}")
+    print(f"  analytic goal scorer                               {per(t_goal):6.2f}")
+    print(f"  classifier (frames + attention)                    {per(t_clf):6.2f}")
+    print(f"  real phyre simulate_action with images             {per(t_sim):6.2f}  "
+          f"({int((roll.statuses != 0).sum())} valid)")
+    print(f"  NFF rollout / simulator = {t_nff / t_sim:.1f}x; all scoring (both scorers) / simulator = "
+          f"{total / t_sim:.1f}x   (target: <= 3x)")
 
 if __name__ == "__main__":
     main()

@@ -1,11 +1,17 @@
-"""The main job on its small default: data -> train -> evaluate -> plan -> pictures (N-body, REBOUND).
+"""The main job on its small default (PHYRE, real simulator): data -> train -> render -> AUCCESS.
 
-    make demo              # or: .venv/bin/python scripts/demo.py [--scale 0.25] [--epochs 150] [--out out/demo]
+    make demo              # or: .venv/bin/python scripts/demo.py [--out out/demo] [--nff-minutes 4] ...
 
-Generates a quarter-size N-body set with the real REBOUND simulator, trains the NFF with the default
-config (models/nbody/config.json) for a few minutes, then writes the Table 1 metrics, initial-state
-recovery by backward integration, the learned-vs-Newton force plot and true-vs-predicted orbits, and
-scores the shipped default checkpoint (models/nbody/nff.pt, trained on the full set) on the same data.
+1. generates rollouts of a few cross-template fold-1 training templates with the real phyre simulator,
+2. trains the vision NFF on them for a few minutes (models/phyre/config.json, shortened),
+3. trains the rollout classifier on the same real rollouts (models/phyre/classifier.json, shortened),
+4. writes a GIF of real vs predicted frames of a held-out task,
+5. plans on held-out test tasks of the fold (templates never trained on): candidates ranked by the
+   analytic goal scorer and by the classifier, both on NFF-predicted rollouts, submitted to the real
+   simulator, AUCCESS beside the random baseline's on the same tasks;
+6. does the same with the shipped models (models/phyre/nff.pt, classifier.pt: trained on the full set).
+
+About 15 minutes on 2 cores. Data is reused by a second run; models and plans are redone.
 """
 from __future__ import annotations
 
@@ -15,58 +21,83 @@ import shutil
 import time
 from pathlib import Path
 
-import torch
-
 from nff_vision.cli.common import report
 from nff_vision.core.checkpoint import load_model
-from nff_vision.domains.nbody import api
-from nff_vision.domains.nbody.data import load_trajectories
-from nff_vision.domains.nbody.generate import generate
-from nff_vision.domains.nbody.plots import plot_field, plot_rollouts
+from nff_vision.domains.phyre import api, plan, viz
+from nff_vision.domains.phyre.bridge import PhyreWorker
+from nff_vision.domains.phyre.dataset import GenerateConfig, generate
+from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
+KEYS = ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100")
+
+
+def shortened(exp, epochs: int, minutes: float):
+    return dataclasses.replace(exp, train=dataclasses.replace(exp.train, epochs=epochs, max_minutes=minutes))
+
+
+def plan_and_report(out: Path, nff_ckpt: Path, clf_ckpt: Path, cfg: plan.PlanConfig, name: str) -> dict:
+    shutil.rmtree(out, ignore_errors=True)
+    plan.run(out, load_model(nff_ckpt), load_model(clf_ckpt), cfg)
+    with PhyreWorker() as w:
+        res = plan.merge(out, w)
+    print(f"      {name}: {res['tasks']} held-out tasks, {res['valid_candidates_mean']:.0f} valid candidates each")
+    report({k: v for k, v in res.items() if isinstance(v, dict) and "auccess" in v}, None, KEYS)
+    write_json(out.with_suffix(".json"), res)
+    return res
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scale", type=float, default=0.25, help="fraction of the paper's N-body set sizes")
-    ap.add_argument("--epochs", type=int, default=300)
     ap.add_argument("--out", default="out/demo")
+    ap.add_argument("--templates", type=int, default=5, help="training templates of cross fold 1")
+    ap.add_argument("--tasks-per-template", type=int, default=4)
+    ap.add_argument("--actions-per-task", type=int, default=10)
+    ap.add_argument("--nff-minutes", type=float, default=4.0)
+    ap.add_argument("--classifier-epochs", type=int, default=4)
+    ap.add_argument("--plan-tasks-per-template", type=int, default=2, help="held-out test tasks per test template")
+    ap.add_argument("--candidates", type=int, default=300, help="first K actions of the 100k cache per task")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    data, run = out / "data", out / "run"
+    data = out / "data"
     t0 = time.perf_counter()
-    print(f"[1/5] generating N-body data with REBOUND (scale {a.scale}) -> {data}")
-    generate(data, workers=2, scale=a.scale)
-    print(f"[2/5] training the NFF for {a.epochs} epochs -> {run}")
-    shutil.rmtree(run, ignore_errors=True)  # a demo trains from scratch; the data above is reused
-    exp = api.load_experiment(ROOT / "models/nbody/config.json")
-    exp = dataclasses.replace(exp, train=dataclasses.replace(exp.train, epochs=a.epochs, batch_size=512,
-                                                             checkpoint_every=25, max_minutes=0.0))
-    ckpt = api.train(data, run, exp)
-    print("[3/5] evaluating (Table 1 columns)")
-    report(api.evaluate(ckpt, data), str(out / "metrics.json"), ("rmse", "fpe", "pce", "r"))
-    shipped = ROOT / "models/nbody/nff.pt"
-    if shipped.exists():
-        print(f"      the shipped default {shipped.relative_to(ROOT)} on the same held-out data:")
-        report(api.evaluate(shipped, data), str(out / "metrics_default.json"), ("rmse", "fpe", "pce", "r"))
-    print("[4/5] planning: initial states from the state after 50 steps, by backward integration")
-    report(api.plan(ckpt, data), str(out / "plan.json"), ("mse", "wall_s"))
-    print("[5/5] pictures")
-    field = api.newton_field(ckpt)
-    plot_field(field, out / "field.png")
-    write_json(out / "field.json", field)
-    within = load_trajectories(data / "within.npz")
-    within = within.select(slice(0, None, max(1, len(within) // 4)))  # one of each system type
-    for path, name in ((ckpt, "rollouts.png"), (shipped, "rollouts_default.png")):
-        if path.exists():
-            with torch.no_grad():
-                pred = load_model(path).simulate(within)[0]
-            plot_rollouts(within.q, pred, within.valid, out / name,
-                          title=f"within [0,3T], {path.name}: truth (solid) vs NFF (dashed)")
+
+    print(f"[1/6] generating PHYRE rollouts with the real simulator -> {data}")
+    gen = GenerateConfig(templates=a.templates, tasks_per_template=a.tasks_per_template,
+                         actions_per_task=a.actions_per_task, max_scan=3000)
+    ds = generate(data, gen, workers=2)
+    info = ds.summary()
+    print(f"      {info['tasks']} tasks, {info['trajectories']} rollouts ({info['solved']} solved)")
+
+    print(f"[2/6] training the vision NFF for at most {a.nff_minutes} min")
+    shutil.rmtree(out / "nff", ignore_errors=True)
+    exp = shortened(api.load_experiment(ROOT / "models/phyre/config.json"), 50, a.nff_minutes)
+    nff_ckpt = api.train(data, out / "nff", dataclasses.replace(exp, val_tasks=1))
+
+    print(f"[3/6] training the rollout classifier for {a.classifier_epochs} epochs")
+    shutil.rmtree(out / "classifier", ignore_errors=True)
+    cexp = shortened(api.load_classifier_experiment(ROOT / "models/phyre/classifier.json"), a.classifier_epochs, 0.0)
+    clf_ckpt = api.train_classifier(data, out / "classifier", cexp)
+
+    print("[4/6] real vs predicted frames of a held-out task")
+    val_task = api.held_out_shards(nff_ckpt, ds)[0]
+    shard = ds.shard(val_task)
+    k = int(shard.statuses.argmax())  # a solved action where there is one
+    with PhyreWorker() as w:
+        true, pred, status = api.rollout_frames(load_model(nff_ckpt), w, shard.task, shard.actions[k])
+    viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), out / "rollout.gif")
+
+    print(f"[5/6] planning held-out test tasks with {a.candidates} candidates each (real simulator judges)")
+    cfg = plan.PlanConfig(candidates=a.candidates, tasks_per_template=a.plan_tasks_per_template)
+    plan_and_report(out / "plan", nff_ckpt, clf_ckpt, cfg, "models trained above")
+    shipped = ROOT / "models/phyre/nff.pt", ROOT / "models/phyre/classifier.pt"
+    if all(p.exists() for p in shipped):
+        print("[6/6] the same with the shipped models (trained on the full fold-1 set)")
+        plan_and_report(out / "plan_default", *shipped, cfg, "shipped models")
+
     print(f"\ndone in {time.perf_counter() - t0:.0f} s. Outputs in {out}/:")
-    for name in ("metrics.json", "metrics_default.json", "plan.json", "field.png", "field.json", "rollouts.png", "rollouts_default.png", "run/model.pt"):
+    for name in ("rollout.gif", "plan.json", "plan_default.json", "nff/model.pt", "classifier/model.pt", "data"):
         print(f"  {out / name}")
 
 

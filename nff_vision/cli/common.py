@@ -22,9 +22,10 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
 
 
 def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
-                     func: Callable[[argparse.Namespace], None]) -> argparse.ArgumentParser:
-    """The ``train`` verb every domain has: data and run directories, an experiment JSON, overrides, device."""
-    t = verbs.add_parser("train", help=help)
+                     func: Callable[[argparse.Namespace], None], name: str = "train") -> argparse.ArgumentParser:
+    """The ``train`` verb every domain has (and any other model's training verb, ``name``): data and run
+    directories, an experiment JSON, overrides, device."""
+    t = verbs.add_parser(name, help=help)
     t.add_argument("--data", default=data)
     t.add_argument("--out", default=out)
     t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")

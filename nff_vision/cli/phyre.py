@@ -29,6 +29,32 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_train_parser(v, "train the vision NFF on a generated dataset", "data/generated/phyre/ball_cross_template_fold1",
                      "runs/phyre", "models/phyre/config.json", "train.epochs=2", _train)
 
+    add_train_parser(v, "train the rollout classifier on a dataset's real rollouts (label: solved)",
+                     "data/generated/phyre/ball_cross_template_fold1", "runs/phyre_classifier",
+                     "models/phyre/classifier.json", "train.epochs=2", _train_classifier, name="train-classifier")
+
+    c = v.add_parser("score", help="classifier and analytic scorer on real and NFF-predicted rollouts")
+    c.add_argument("--nff", default="models/phyre/nff.pt")
+    c.add_argument("--classifier", default="models/phyre/classifier.pt")
+    c.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
+    c.add_argument("--held-out", action="store_true", help="only the tasks the classifier's training held out")
+    c.add_argument("--json", default=None)
+    c.set_defaults(func=_score)
+
+    pl = v.add_parser("plan", help="rank candidate actions with NFF rollouts; AUCCESS by the real simulator")
+    pl.add_argument("--setup", default="ball_cross_template")
+    pl.add_argument("--fold", type=int, default=1)
+    pl.add_argument("--candidates", type=int, default=10_000, help="the first K actions of the 100k cache")
+    pl.add_argument("--tasks-per-template", type=int, default=0, help="0 = every test task")
+    pl.add_argument("--nff", default="models/phyre/nff.pt")
+    pl.add_argument("--classifier", default="models/phyre/classifier.pt", help="'none' = analytic scorer only")
+    pl.add_argument("--out", default="runs/phyre_plan", help="one record per task here (resumable)")
+    pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th task from the i-th")
+    pl.add_argument("--merge", action="store_true", help="only combine the records into AUCCESS")
+    pl.add_argument("--seed", type=int, default=0, help="of the random baseline's orders")
+    pl.add_argument("--json", default=None)
+    pl.set_defaults(func=_plan)
+
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
     e.add_argument("--ckpt", default="models/phyre/nff.pt")
     e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
@@ -84,6 +110,60 @@ def _train(args: argparse.Namespace) -> None:
 
     exp = load_experiment(args.config, args.set)
     print(f"wrote {train(args.data, args.out, exp, device=args.device)}")
+
+
+def _train_classifier(args: argparse.Namespace) -> None:
+    from ..domains.phyre.api import load_classifier_experiment, train_classifier
+
+    exp = load_classifier_experiment(args.config, args.set)
+    print(f"wrote {train_classifier(args.data, args.out, exp)}")
+
+
+def _score(args: argparse.Namespace) -> None:
+    from ..domains.phyre.api import evaluate_scorers
+    from .common import report
+
+    res = evaluate_scorers(args.nff, args.classifier, args.data, held_out=args.held_out)
+    print(f"{res['rollouts']} rollouts of {res['tasks']} tasks (true = real simulator, nff = predicted):")
+    report({k: v for k, v in res.items() if isinstance(v, dict)}, None, ("accuracy", "auc", "brier", "ece"))
+    _write(args.json, res)
+
+
+def _plan(args: argparse.Namespace) -> None:
+    from ..core.checkpoint import load_model
+    from ..domains.phyre import plan
+    from ..domains.phyre.bridge import PhyreWorker
+    from .common import report
+
+    try:
+        i, n = (int(x) for x in args.shard.split("/"))
+    except ValueError:
+        raise ValueError(f"--shard {args.shard!r}: expected i/n, e.g. 0/2") from None
+    if not args.merge:
+        cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
+                              tasks_per_template=args.tasks_per_template, seed=args.seed)
+        nff = load_model(args.nff)
+        clf = None if args.classifier == "none" else load_model(args.classifier)
+        plan.run(args.out, nff, clf, cfg, shard=(i, n))
+    try:
+        with PhyreWorker() as w:
+            res = plan.merge(args.out, w)
+    except FileNotFoundError as e:
+        print(f"not merged yet: {e}")
+        return
+    print(f"{res['tasks']} tasks, {res['valid_candidates_mean']:.0f} valid candidates each on average, "
+          f"{res['wall_s_per_task']:.1f} s per task ({res['score_s_per_task']:.1f} s scoring)")
+    report({k: v for k, v in res.items() if isinstance(v, dict) and "auccess" in v}, None,
+           ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100"))
+    _write(args.json, res)
+
+
+def _write(path: str | None, res: dict) -> None:
+    from ..io import write_json
+
+    if path:
+        write_json(path, res)
+        print(f"wrote {path}")
 
 
 def _evaluate(args: argparse.Namespace) -> None:

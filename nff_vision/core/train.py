@@ -12,7 +12,7 @@ import dataclasses
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from torch import nn
@@ -59,13 +59,16 @@ def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> tor
     return loss
 
 
+LossFn = Callable[[nn.Module, Trajectories, TrainConfig], torch.Tensor]
+
+
 @torch.no_grad()
-def evaluate_loss(model: nn.Module, segs: Trajectories, cfg: TrainConfig) -> float:
+def evaluate_loss(model: nn.Module, segs: Trajectories, cfg: TrainConfig, loss_fn: LossFn = segment_loss) -> float:
     model.eval()
     total, count = 0.0, 0
     for i in range(0, len(segs), cfg.batch_size):
         b = segs.select(slice(i, i + cfg.batch_size)).compact()
-        total += float(segment_loss(model, b, cfg)) * len(b)
+        total += float(loss_fn(model, b, cfg)) * len(b)
         count += len(b)
     model.train()
     return total / max(count, 1)
@@ -93,8 +96,12 @@ def epoch_order(segs: Trajectories, cfg: TrainConfig, epoch: int) -> torch.Tenso
 
 def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
         val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
-        progress: bool = True, until: int | None = None, until_step: int | None = None) -> dict[str, Any]:
+        progress: bool = True, until: int | None = None, until_step: int | None = None,
+        loss_fn: LossFn = segment_loss) -> dict[str, Any]:
     """Trains ``model`` on segments of ``train``; writes ``out_dir/last.pt`` (resumable) and ``best.pt``.
+
+    ``loss_fn(model, batch, cfg)`` is the autoregressive rollout MSE of a dynamics model by default; a model
+    trained on whole trajectories for another target (the PHYRE rollout classifier) passes its own.
 
     ``until`` stops after that epoch (with a checkpoint) while the schedule still spans ``cfg.epochs``;
     ``cfg.max_minutes`` stops at the first step past that wall time, mid-epoch included (as does
@@ -143,7 +150,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         first = start_step if epoch == start_epoch else 0
         for i in range(first, steps_per_epoch):
             batch = segs.select(order[i * cfg.batch_size:(i + 1) * cfg.batch_size]).compact()
-            loss = segment_loss(model, batch, cfg)
+            loss = loss_fn(model, batch, cfg)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"training loss became {float(loss)} at epoch {epoch}, step {i}")
             opt.zero_grad(set_to_none=True)
@@ -169,7 +176,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         out_of_time |= until is not None and epoch + 1 >= until
         out_of_time |= until_step is not None and (epoch + 1) * steps_per_epoch >= until_step
         if (epoch + 1) % cfg.checkpoint_every == 0 or done or out_of_time:
-            vl = evaluate_loss(model, val_segs, cfg) if val_segs is not None else history["loss"][-1]
+            vl = evaluate_loss(model, val_segs, cfg, loss_fn) if val_segs is not None else history["loss"][-1]
             history["val_loss"].append((epoch + 1, vl))
             if vl < best:
                 best = vl

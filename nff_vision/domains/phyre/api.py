@@ -10,13 +10,13 @@ import numpy as np
 import torch
 
 from ...config import to_dict
-from ...core.checkpoint import load_model, save_checkpoint
+from ...core.checkpoint import load_model, read_checkpoint, save_checkpoint
 from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
 from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays
 from .render import iou, render_rollout
-from .states import SCENE, BankBuilder, shard_states, states_from_shards
+from .states import SCENE, STATIC_COLORS, BankBuilder, shard_states, states_from_shards
 
 
 def phyre_train_config() -> TrainConfig:
@@ -85,26 +85,42 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
 
 
 @torch.no_grad()
+def predict_states(model, st: dict[str, np.ndarray], bank: BankBuilder, frames: int, dt: float = 1.0,
+                   batch: int = 1000, allow_nonfinite: bool = False) -> dict[str, np.ndarray]:
+    """Predicted rollouts from frame 0 of ``st`` (``shard_states`` arrays: what an agent sees, the initial
+    scene with the placed ball, everything at rest), ``frames`` frames ``dt`` s apart, ``batch`` rollouts at a
+    time. Returns com ``[K, T, N, 2]`` px and rotation ``[K, T, N]`` rad since frame 0, and ``finite`` ``[K]``.
+    A rollout with NaN or inf raises, unless ``allow_nonfinite`` (a planner then ranks it last)."""
+    model.attach(bank.build())
+    K, N = st["obj_id"].shape
+    times = torch.arange(frames, dtype=torch.float32) * dt
+    out = []
+    for lo in range(0, K, batch):
+        sl = slice(lo, lo + batch)
+        q0 = torch.from_numpy(st["q"][sl, 0]).float()
+        ctx = {"obj_id": torch.from_numpy(st["obj_id"][sl]), "color": torch.from_numpy(st["color"][sl].astype(np.int64)),
+               "theta0": torch.from_numpy(st["theta0"][sl]).float(),
+               "movable": torch.from_numpy(~np.isin(st["color"][sl], STATIC_COLORS)).float()}
+        out.append(model.rollout(q0, torch.zeros_like(q0), ctx, times)[0])
+    q = torch.cat(out).double().numpy()
+    finite = np.isfinite(q).reshape(K, -1).all(1)
+    if not finite.all():
+        if not allow_nonfinite:
+            bad = np.flatnonzero(~finite)
+            raise FloatingPointError(f"the predicted rollouts {bad[:5].tolist()} contain NaN or inf")
+        q[~finite] = st["q"][~finite, :1]  # frozen at the start, so that scorers see finite numbers
+    extent = np.array([bank.stats[i][2] for i in st["obj_id"].ravel()]).reshape(K, 1, N)
+    return {"com": q[..., :2] * SCENE, "rotation": q[..., 2] / extent - st["theta0"][:, None], "finite": finite}
+
+
 def predict_shard(model, shard: Shard, frames: int | None = None, dt: float = 1.0) -> dict[str, np.ndarray]:
-    """Predicted rollouts of every action of a shard from what an agent sees: the initial scene with the
-    placed ball, everything at rest; frames ``dt`` s apart (1 s at phyre's stride 60). Returns com
-    ``[K, T, N, 2]`` px and rotation ``[K, T, N]`` rad."""
+    """``predict_states`` for every action of a shard (frames 1 s apart at phyre's stride 60)."""
     bank = BankBuilder()
     st = shard_states(shard, bank)
-    model.attach(bank.build())
-    K, T, N = st["q"].shape[:3]
-    T = frames or T
-    q0 = torch.from_numpy(st["q"][:, 0]).float()
-    ctx = {"obj_id": torch.from_numpy(st["obj_id"]), "color": torch.from_numpy(st["color"].astype(np.int64)),
-           "theta0": torch.from_numpy(st["theta0"]).float(),
-           "movable": torch.from_numpy(~np.isin(st["color"], (4, 6))).float()}
-    times = torch.arange(T, dtype=torch.float32) * dt
-    q, _ = model.rollout(q0, torch.zeros_like(q0), ctx, times)
-    if not torch.isfinite(q).all():
-        raise FloatingPointError(f"{shard.path}: the predicted rollout contains NaN or inf")
-    extent = np.array([bank.stats[i][2] for i in st["obj_id"].ravel()]).reshape(K, 1, N)
-    q = q.double().numpy()
-    return {"com": q[..., :2] * SCENE, "rotation": q[..., 2] / extent - st["theta0"][:, None]}
+    try:
+        return predict_states(model, st, bank, frames or shard.images.shape[1], dt)
+    except FloatingPointError as e:
+        raise FloatingPointError(f"{shard.path}: {e}") from None
 
 
 def evaluate_shard(model, shard: Shard) -> dict[str, np.ndarray]:
@@ -132,8 +148,6 @@ def evaluate_shard(model, shard: Shard) -> dict[str, np.ndarray]:
 def held_out_shards(ckpt: str | os.PathLike, ds: PhyreDataset) -> list[int]:
     """Shards of ``ds`` whose tasks the checkpoint's training run held out for validation (new tasks of the
     templates it trained on: the within-template test)."""
-    from ...core.checkpoint import read_checkpoint
-
     ids = read_checkpoint(ckpt).get("meta", {}).get("val_task_ids")
     if not ids:
         raise ValueError(f"{ckpt} records no held-out tasks (it was not trained by `nff phyre train`)")
@@ -182,3 +196,131 @@ def rollout_frames(model, worker, task_id: str, action: np.ndarray) -> tuple[np.
     com0 = shard.features[0, 0, :, :2].astype(np.float64) * SCENE
     images, _ = render_rollout(masks0, com0, pred["com"][0], pred["rotation"][0], shard.colors())
     return shard.images[0], images, int(roll.statuses[0])
+
+
+# the rollout classifier ---------------------------------------------------------------------------------
+def classifier_train_config() -> TrainConfig:
+    """Whole 17-frame rollouts (one "segment" each), Adam, cosine 1e-3 → 1e-5."""
+    return TrainConfig(epochs=4, segment=17, batch_size=64, lr=1e-3, lr_min=1e-5, weight_decay=1e-4,
+                       velocity_weight=0.0, grad_clip=1.0, checkpoint_every=1)
+
+
+@dataclasses.dataclass
+class ClassifierExperiment(Experiment):
+    """What ``nff phyre train-classifier`` runs: real rollouts of the training tasks, label solved."""
+
+    model: str = "phyre_classifier"
+    train: TrainConfig = dataclasses.field(default_factory=classifier_train_config)
+    val_tasks: int = 1  # tasks per template held out (the same split rule as the NFF's)
+
+
+def load_classifier_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> ClassifierExperiment:
+    return read_experiment(ClassifierExperiment, path, overrides)
+
+
+def classifier_loss(model, batch, cfg) -> torch.Tensor:
+    """The trainer's loss hook for the classifier (``cfg`` is unused: the loss is the model's own BCE)."""
+    return model.loss(batch)
+
+
+def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ClassifierExperiment,
+                     progress: bool = True, shards: list[int] | None = None) -> Path:
+    """Trains the rollout classifier on the real rollouts of a dataset's training tasks (validation on the
+    held-out tasks, by the NFF's split rule); returns ``model.pt``, the best validation epoch's weights.
+    Solved rollouts end early in phyre; the classifier sees them padded with their last frame."""
+    ds = PhyreDataset(data_dir)
+    tr_idx, val_idx = split_tasks(ds, exp.val_tasks)
+    if shards is not None:
+        tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
+    torch.manual_seed(exp.train.seed)
+    dt = ds.config.stride / 60.0
+    tr, bank, _ = states_from_shards((ds.shard(i) for i in tr_idx), dt)
+    val = states_from_shards((ds.shard(i) for i in val_idx), dt, bank)[0] if val_idx else None
+    for t in (tr, val):
+        if t is not None:
+            t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
+    model = create_model(exp.model, exp.model_config).attach(bank.build())
+    meta = {"data": str(data_dir), "experiment": to_dict(exp), "train_tasks": len(tr_idx),
+            "val_task_ids": [ds.entries[i]["task"] for i in val_idx], "n_train": len(tr),
+            "solved_fraction": float((tr.ctx["status"] > 0).float().mean())}
+    hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta, loss_fn=classifier_loss)
+    return save_best_classifier(out_dir, hist)
+
+
+def save_best_classifier(out_dir: str | os.PathLike, hist: dict) -> Path:
+    """Writes ``out_dir/model.pt``: the weights of the epoch with the lowest validation loss (``best.pt``:
+    a classifier overfits its training tasks within a few epochs), with the run's history and meta."""
+    best = read_checkpoint(Path(out_dir) / "best.pt")
+    model = create_model(best["model_name"], best["model_config"])
+    model.load_state_dict(best["state_dict"])
+    final = Path(out_dir) / "model.pt"
+    meta = {**best["meta"], "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1]), "selected_epoch": best["epoch"]}
+    save_checkpoint(final, model, train_config=best["train_config"], history=hist, meta=meta)
+    return final
+
+
+def binary_metrics(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, float]:
+    """Accuracy (threshold 0.5), ROC AUC, Brier score and expected calibration error (``bins`` equal-width
+    bins) of probabilities ``p`` for labels ``y`` (bool)."""
+    p, y = np.asarray(p, np.float64), np.asarray(y, bool)
+    order = np.argsort(p, kind="stable")
+    ranks = np.empty(len(p))
+    ranks[order] = np.arange(1, len(p) + 1)
+    for v in np.unique(p):  # average ranks over ties
+        ranks[p == v] = ranks[p == v].mean()
+    n1, n0 = int(y.sum()), int((~y).sum())
+    auc = (ranks[y].sum() - n1 * (n1 + 1) / 2) / (n1 * n0) if n1 and n0 else float("nan")
+    which = np.minimum((p * bins).astype(int), bins - 1)
+    ece = sum(abs(p[which == b].mean() - y[which == b].mean()) * (which == b).mean()
+              for b in range(bins) if (which == b).any())
+    return {"accuracy": float(((p >= 0.5) == y).mean()), "auc": float(auc), "brier": float(((p - y) ** 2).mean()),
+            "ece": float(ece), "n": int(len(p)), "positives": n1}
+
+
+def score_shard(nff, classifier, shard: Shard) -> dict[str, np.ndarray]:
+    """Both scorers on a shard's rollouts, real and NFF-predicted: classifier P(solved) and the analytic
+    goal score (minus the best-window gap, px), each ``[K]``; plus the true labels."""
+    from .goal import goal_gap, goal_score
+
+    bank = BankBuilder()
+    st = shard_states(shard, bank)
+    b = bank.build()
+    classifier.attach(b)
+    obj_id, color = torch.from_numpy(st["obj_id"]), torch.from_numpy(st["color"].astype(np.int64))
+    true_com = shard.features[..., :2].astype(np.float64) * SCENE
+    theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)
+    motions = {"true": (true_com, theta - theta[:, :1])}
+    pred = predict_states(nff, st, bank, shard.images.shape[1], allow_nonfinite=True)
+    motions["nff"] = (pred["com"], pred["rotation"])
+    out = {"label": shard.statuses > 0}
+    for name, (com, rot) in motions.items():
+        out[f"classifier_{name}"] = classifier.predict(obj_id, color, torch.from_numpy(com).float(),
+                                                       torch.from_numpy(rot).float()).numpy()
+        out[f"analytic_{name}"] = goal_score(goal_gap(b, st["obj_id"], shard.colors(), com, rot))
+    return out
+
+
+def evaluate_scorers(nff_ckpt, classifier_ckpt, data_dir, shards: list[int] | None = None, held_out: bool = False,
+                     progress: bool = True) -> dict[str, dict[str, float]]:
+    """Accuracy, AUC and calibration of the classifier and the analytic scorer on real and NFF-predicted
+    rollouts of ``shards`` (or, with ``held_out``, of the tasks the classifier's training held out)."""
+    from tqdm import tqdm
+
+    from .goal import TOLERANCE_PX
+
+    nff, clf = load_model(nff_ckpt).eval(), load_model(classifier_ckpt).eval()
+    ds = PhyreDataset(data_dir)
+    if held_out:
+        shards = held_out_shards(classifier_ckpt, ds)
+    shards = list(range(len(ds))) if shards is None else shards
+    rows = [score_shard(nff, clf, ds.shard(i)) for i in tqdm(shards, desc="score", disable=not progress)]
+    cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
+    res = {}
+    for name in ("classifier_true", "classifier_nff", "analytic_true", "analytic_nff"):
+        s = cat[name]
+        # the analytic score as a probability-like number for the same metrics: 1 when touching held
+        p = s if name.startswith("classifier") else 1.0 / (1.0 + np.exp(-(s + TOLERANCE_PX)))
+        res[name] = binary_metrics(p, cat["label"])
+    res["rollouts"] = int(len(cat["label"]))
+    res["tasks"] = len(shards)
+    return res

@@ -97,6 +97,27 @@ class TaskRollouts:
         return self.scene_shapes.with_ball(float(self.ball_radius[k]))
 
 
+@dataclasses.dataclass
+class CandidateScene:
+    """A task's initial scene and K candidate actions placed on it the way phyre places them.
+
+    Attributes:
+        actions: ``[K, 3]`` (x, y, r) in [0, 1].
+        valid: ``[K]`` bool: phyre would simulate the action (in range, inside the scene, no occlusion).
+        ball: ``[K, 3]`` the placed ball's centre x, y and radius (px), zeros where invalid.
+        features: ``[N - 1, 14]`` featurized scene objects at rest.
+        poses: ``[N - 1, 3]`` their body origins (px) and angles (rad).
+        scene_shapes: their body-frame geometry.
+    """
+
+    actions: np.ndarray
+    valid: np.ndarray
+    ball: np.ndarray
+    features: np.ndarray
+    poses: np.ndarray
+    scene_shapes: ObjectShapes
+
+
 class PhyreWorker:
     """One phyre worker process."""
 
@@ -213,6 +234,14 @@ class PhyreWorker:
         """The full rollout of one given action, or None if phyre rejects it as invalid."""
         roll = self.collect(handle, task_index, np.asarray(action).reshape(1, 3), 1, 1, stride, max_scan=1)
         return roll if len(roll.statuses) else None
+
+    def candidates(self, handle: int, task_index: int, actions: np.ndarray) -> "CandidateScene":
+        """phyre's placement of candidate ``actions`` [K, 3] on a task without simulating them (see
+        ``CandidateScene``)."""
+        _, out = self.call("candidates", {"actions": np.asarray(actions, np.float64).reshape(-1, 3)},
+                           handle=handle, task_index=int(task_index))
+        return CandidateScene(np.asarray(actions, np.float64).reshape(-1, 3), out["valid"], out["ball"],
+                              out["features"], out["poses"], ObjectShapes.from_arrays(out, prefix="scene_"))
 
     def action_cache(self, n: int = 100_000, seed: int = 42, tier: str = "ball") -> np.ndarray:
         """phyre's discrete action space of ``n`` actions (the official 100k cache is n=100000, seed=42)."""

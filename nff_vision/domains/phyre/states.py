@@ -15,6 +15,7 @@ to it by ``ctx['obj_id']``.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -23,7 +24,10 @@ from ...core.data import Trajectories
 from ...vision.encoder import SparseMasks
 from . import contact
 from .dataset import PhyreDataset, Shard
-from .masks import ObjectShapes
+from .masks import ObjectShapes, object_colors, rasterize
+
+if TYPE_CHECKING:
+    from .bridge import CandidateScene
 
 SCENE = 256.0  # px per scene unit
 CANVAS = 512
@@ -139,6 +143,35 @@ def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> 
     return {"q": q[:, :T], "qd": qd[:, :T], "length": np.minimum(shard.lengths, T), "obj_id": obj_id,
             "theta0": theta[:, 0],
             "color": np.broadcast_to(colors, (K, N)).copy(), "status": shard.statuses.copy()}
+
+
+def candidate_states(scene: "CandidateScene", bank: BankBuilder, task: str) -> dict[str, np.ndarray]:
+    """Frame-0 arrays (as ``shard_states`` returns them, T = 1) of the valid candidates of a
+    ``bridge.CandidateScene``: the scene at rest plus each candidate's ball where phyre places it. Scene masks
+    are rasterised once and balls once per radius, so thousands of candidates cost little."""
+    idx = np.flatnonzero(scene.valid)
+    n_scene = len(scene.features)
+    masks = rasterize(scene.scene_shapes, scene.poses[None])[0] if n_scene else np.zeros((0, 256, 256), bool)
+    com = scene.features[:, :2].astype(np.float64) * SCENE
+    discs = disc_radii(scene.scene_shapes)
+    scene_ids = np.array([bank.add((task, n), masks[n], com[n], discs[n]) for n in range(n_scene)], np.int64)
+    ball = scene.ball[idx]
+    ball_ids = np.empty(len(idx), np.int64)
+    for r in np.unique(ball[:, 2]):
+        shapes = ObjectShapes(np.zeros((0, 2)), np.zeros(1, np.int64), np.zeros(0, np.int64),
+                              np.zeros(1, np.int64), np.array([r]))
+        mask = rasterize(shapes, np.array([[[128.0, 128.0, 0.0]]]))[0, 0]
+        ball_ids[ball[:, 2] == r] = bank.add(("ball", float(r)), mask, np.array([128.0, 128.0]), float(r))
+    K, N = len(idx), n_scene + 1
+    obj_id = np.concatenate([np.broadcast_to(scene_ids, (K, n_scene)), ball_ids[:, None]], 1)
+    extent = np.array([bank.stats[i][2] for i in obj_id.ravel()], np.float64).reshape(K, N)
+    theta = np.concatenate([np.broadcast_to(scene.features[:, 2].astype(np.float64) * 2 * np.pi, (K, n_scene)),
+                            np.zeros((K, 1))], 1)
+    pos = np.concatenate([np.broadcast_to(com / SCENE, (K, n_scene, 2)), ball[:, None, :2] / SCENE], 1)
+    q = np.concatenate([pos, (theta * extent)[..., None]], -1)[:, None]  # [K, 1, N, 3]
+    colors = np.append(object_colors(scene.features), 1)  # the placed ball is red
+    return {"q": q, "qd": np.zeros_like(q), "length": np.ones(K, np.int64), "obj_id": obj_id, "theta0": theta,
+            "color": np.broadcast_to(colors, (K, N)).copy(), "status": np.zeros(K, np.int64), "index": idx}
 
 
 def load_states(ds: PhyreDataset, shards: list[int] | None = None,

@@ -243,9 +243,37 @@ def do_collect(req, arrays):
     return {"scanned": scanned}, out
 
 
+def do_candidates(req, arrays):
+    """Candidate actions of one task as phyre would place them, without simulating: ``valid`` [K] (in the
+    action range, inside the scene and not occluding a scene object: phyre's own checks), the placed ball
+    ``ball`` [K, 3] (x, y, radius px, quantised as phyre does; zeros where invalid), and the initial scene:
+    featurized objects, body poses and body-frame shapes. Uses ActionSimulator internals of phyre 0.2.2."""
+    import phyre
+
+    sim = _sim(req["handle"])
+    task = int(req["task_index"])
+    serialized = sim._serialized[task]
+    mapper = sim._action_mapper
+    valid = np.zeros(len(arrays["actions"]), bool)
+    ball = np.zeros((len(arrays["actions"]), 3), np.float64)
+    for i, a in enumerate(arrays["actions"]):
+        user_input, ok = sim._get_user_input(a)
+        if ok and not mapper.OCCLUSIONS_ALLOWED:
+            ok = not phyre.simulator.check_for_occlusions(serialized, user_input,
+                                                           keep_space_around_bodies=sim._keep_spaces)
+        if ok:
+            b = user_input.balls[0]
+            valid[i] = True
+            ball[i] = (b.position.x, b.position.y, b.radius)
+    feats = np.asarray(sim.initial_featurized_objects[task].features, np.float32)[0]
+    out = {"valid": valid, "ball": ball, "features": feats, "poses": _body_poses(feats[None])[0]}
+    out.update({"scene_" + k: v for k, v in _local_shapes(feats).items()})
+    return {}, out
+
+
 METHODS = {"ping": do_ping, "get_fold": do_get_fold, "init": do_init, "simulate": do_simulate,
            "action_cache": do_action_cache, "evaluator": do_evaluator, "geometry": do_geometry,
-           "raster": do_raster, "collect": do_collect}
+           "raster": do_raster, "collect": do_collect, "candidates": do_candidates}
 
 
 def main():

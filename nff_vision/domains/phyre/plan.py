@@ -1,0 +1,185 @@
+"""PHYRE planning judged by AUCCESS (paper §4.4, Table 4): rank candidate actions by predicted rollouts,
+submit them in order to the real simulator.
+
+For every test task of a setup and fold: the first ``candidates`` actions of phyre's 100k cache are
+placed on the initial scene (phyre's own validity checks; invalid ones are dropped), the vision NFF
+predicts all their rollouts in batches, and each scorer ranks them — the analytic goal scorer
+(``goal.py``), the rollout classifier applied to the predicted rollouts, and, as the baseline, a
+random order of the same valid candidates. Each ranking is submitted to the real simulator until the task
+is solved or ``MAX_TEST_ATTEMPTS`` valid attempts are used, as ``phyre.Evaluator`` counts them.
+
+One JSON file per task (written atomically) makes a run resumable and shardable: ``shard=(i, n)`` takes
+every n-th task from the i-th, and ``merge`` computes AUCCESS from whatever files exist.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ...io import write_json
+from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, is_invalid, is_solved
+from .api import predict_states
+from .goal import goal_gap, goal_score
+from .states import BankBuilder, candidate_states
+
+FRAMES = 17  # 1 s apart, phyre's full 1000-step simulation at stride 60
+SUBMIT_CHUNK = 20  # actions simulated per bridge call while submitting a ranking
+
+
+@dataclasses.dataclass
+class PlanConfig:
+    setup: str = "ball_cross_template"
+    fold: int = 1
+    candidates: int = 10_000  # the first K actions of the 100k cache (RPIN and SlotFormer rank 10,000)
+    tasks_per_template: int = 0  # 0 = every test task; else the first M test tasks of each template
+    batch: int = 500  # candidates per NFF rollout batch
+    seed: int = 0  # of the random baseline's orders
+
+
+def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
+    """The fold's test tasks (optionally the first ``tasks_per_template`` of each template), sorted."""
+    tasks = sorted(fold["test"])
+    if not cfg.tasks_per_template:
+        return tasks
+    per: dict[str, list[str]] = {}
+    for t in tasks:
+        per.setdefault(t.split(":")[0], []).append(t)
+    return [t for group in per.values() for t in group[: cfg.tasks_per_template]]
+
+
+def rank_candidates(nff, classifier, scene, task_id: str, batch: int = 500) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Scores of the valid candidates of a ``bridge.CandidateScene`` from their NFF-predicted rollouts.
+
+    Returns (candidate indices ``[V]`` into ``scene.actions``, {scorer: scores ``[V]``, higher is better},
+    the number of predicted rollouts that were not finite).
+    """
+    bank = BankBuilder()
+    st = candidate_states(scene, bank, task_id)
+    if len(st["index"]) == 0:
+        return st["index"], {}, 0
+    pred = predict_states(nff, st, bank, FRAMES, batch=batch, allow_nonfinite=True)
+    b = bank.build()
+    scores = {"analytic": goal_score(goal_gap(b, st["obj_id"], st["color"][0], pred["com"], pred["rotation"]))}
+    if classifier is not None:
+        classifier.attach(b)
+        scores["classifier"] = classifier.predict(torch.from_numpy(st["obj_id"]),
+                                                  torch.from_numpy(st["color"].astype(np.int64)),
+                                                  torch.from_numpy(pred["com"]).float(),
+                                                  torch.from_numpy(pred["rotation"]).float()).numpy()
+    for v in scores.values():  # a diverged (non-finite) rollout ranks last
+        v[~pred["finite"] | ~np.isfinite(v)] = -np.inf
+    return st["index"], scores, int((~pred["finite"]).sum())
+
+
+def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
+    """Simulates ``actions`` in order until one solves the task or ``MAX_TEST_ATTEMPTS`` valid ones were
+    tried; returns the statuses of the valid attempts (invalid ones use no attempt)."""
+    statuses: list[int] = []
+    for lo in range(0, len(actions), SUBMIT_CHUNK):
+        roll = worker.simulate(handle, index, actions[lo:lo + SUBMIT_CHUNK], need_images=False)
+        for s in roll.statuses.tolist():
+            if is_invalid(s):
+                continue
+            statuses.append(int(s))
+            if is_solved(s) or len(statuses) == MAX_TEST_ATTEMPTS:
+                return statuses
+    return statuses
+
+
+def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: PlanConfig) -> dict:
+    """Plans one task with every scorer and the random baseline; returns its record (see ``merge``)."""
+    t0 = time.perf_counter()
+    handle, _, _ = worker.init([task_id])
+    scene = worker.candidates(handle, 0, cache[: cfg.candidates])
+    t_place = time.perf_counter() - t0
+    idx, scores, nonfinite = rank_candidates(nff, classifier, scene, task_id, cfg.batch)
+    t_score = time.perf_counter() - t0 - t_place
+    rng = np.random.default_rng([cfg.seed, int(task_id.split(":")[0]), int(task_id.split(":")[1])])
+    orders = {"random": idx[rng.permutation(len(idx))]}
+    for name, s in scores.items():
+        orders[name] = idx[np.argsort(-s, kind="stable")]  # ties keep cache order
+    attempts = {name: submit(worker, handle, 0, scene.actions[o]) for name, o in orders.items()}
+    return {"task": task_id, "candidates": int(len(scene.actions)), "valid": int(len(idx)), "attempts": attempts,
+            "nonfinite_rollouts": nonfinite,
+            "top_scores": {k: [float(x) for x in np.sort(v)[::-1][:5]] for k, v in scores.items()},
+            "wall_s": {"place": t_place, "score": t_score, "total": time.perf_counter() - t0}}
+
+
+def task_file(out: Path, task_id: str) -> Path:
+    return out / "tasks" / (task_id.replace(":", "-") + ".json")
+
+
+def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tuple[int, int] = (0, 1),
+        progress: bool = True) -> list[str]:
+    """Plans this shard's tasks that have no record yet; returns the fold's (chosen) test tasks."""
+    from tqdm import tqdm
+
+    from .bridge import PhyreWorker
+    from .dataset import action_cache
+
+    out = Path(out_dir)
+    i, n = shard
+    if not 0 <= i < n:
+        raise ValueError(f"shard {i}/{n}: need 0 <= i < n")
+    with PhyreWorker() as w:
+        tasks = test_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
+        plan = {"config": dataclasses.asdict(cfg), "tasks": tasks}
+        if (out / "plan.json").exists():
+            old = json.loads((out / "plan.json").read_text())
+            if old["config"] != plan["config"]:
+                raise ValueError(f"{out} holds a plan with another config ({old['config']}); resume it with that "
+                                 "config or plan into a new --out directory")
+        else:
+            write_json(out / "plan.json", plan)
+        cache = action_cache(w)
+        todo = [t for t in tasks[i::n] if not task_file(out, t).exists()]
+        for task in tqdm(todo, desc=f"plan {i}/{n}", disable=not progress):
+            write_json(task_file(out, task), plan_task(w, nff, classifier, task, cache, cfg))
+    return tasks
+
+
+def read_record(path: Path) -> dict:
+    try:
+        rec = json.loads(path.read_text())
+        rec["attempts"]  # noqa: B018 - the field every record has
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"planning record {path} is corrupt ({type(e).__name__}: {e}); delete it and rerun "
+                         "`nff phyre plan` to redo that task") from None
+    return rec
+
+
+def merge(out_dir: str | os.PathLike, worker=None) -> dict:
+    """AUCCESS per ranking from the task records of ``out_dir`` (all of the plan's tasks must be there);
+    with a phyre ``worker``, also as ``phyre.Evaluator`` computes it, as a check."""
+    out = Path(out_dir)
+    plan = json.loads((out / "plan.json").read_text())
+    tasks = plan["tasks"]
+    missing = [t for t in tasks if not task_file(out, t).exists()]
+    if missing:
+        raise FileNotFoundError(f"{out}: {len(missing)} of {len(tasks)} tasks have no record yet "
+                                f"(e.g. {missing[:3]}); run the remaining shards first")
+    records = [read_record(task_file(out, t)) for t in tasks]
+    res: dict = {"tasks": len(tasks), "config": plan["config"]}
+    for name in records[0]["attempts"]:
+        ev = Evaluator(tasks)
+        log_i, log_s = [], []
+        for k, r in enumerate(records):
+            for s in r["attempts"][name]:
+                ev.maybe_log_attempt(k, s)
+                log_i.append(k)
+                log_s.append(s)
+        res[name] = {"auccess": 100 * ev.get_auccess(), "solved_at_100": 100 * ev.solved_within(MAX_TEST_ATTEMPTS),
+                     "solved_at_1": 100 * ev.solved_within(1)}
+        if worker is not None:
+            res[name]["auccess_phyre"] = 100 * worker.evaluator_auccess(tasks, np.array(log_i), np.array(log_s))
+    res["valid_candidates_mean"] = float(np.mean([r["valid"] for r in records]))
+    res["nonfinite_rollouts"] = int(sum(r.get("nonfinite_rollouts", 0) for r in records))
+    res["score_s_per_task"] = float(np.mean([r["wall_s"]["score"] for r in records]))
+    res["wall_s_per_task"] = float(np.mean([r["wall_s"]["total"] for r in records]))
+    return res

@@ -1,0 +1,176 @@
+"""Planning through the real phyre: candidate placement, the analytic goal scorer, the rollout classifier,
+AUCCESS of ranked submissions, and sharded runs."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from nff_vision.core.checkpoint import load_model
+from nff_vision.core.registry import create_model
+from nff_vision.core.train import fit
+from nff_vision.domains.phyre import api, plan
+from nff_vision.domains.phyre.bridge import PhyreWorker
+from nff_vision.domains.phyre.classifier import ClassifierConfig
+from nff_vision.domains.phyre.dataset import GenerateConfig, action_cache, generate
+from nff_vision.domains.phyre.frames import FrameRenderer
+from nff_vision.domains.phyre.goal import goal_gap, goal_reached
+from nff_vision.domains.phyre.states import SCENE, BankBuilder, candidate_states, shard_states, states_from_shards
+
+# three templates with different goal objects (purple floor, blue ball, purple jar)
+SMALL = GenerateConfig(template_ids=("00000", "00004", "00012"), tasks_per_template=2, actions_per_task=10,
+                       max_scan=3000)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    return generate(tmp_path_factory.mktemp("phyre") / "small", SMALL, workers=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def worker():
+    with PhyreWorker() as w:
+        yield w
+
+
+def true_motion(shard):
+    com = shard.features[..., :2].astype(np.float64) * SCENE
+    theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)
+    return com, theta - theta[:, :1]
+
+
+def test_candidates_are_placed_as_phyre_places_them(small, worker):
+    shard = small.shard(0)
+    handle, _, _ = worker.init([shard.task])
+    cache = action_cache(worker)[:300]
+    scene = worker.candidates(handle, 0, cache)
+    statuses = worker.simulate(handle, 0, cache, need_images=False).statuses
+    np.testing.assert_array_equal(scene.valid, statuses != 0)  # phyre's own validity, without simulating
+    # the dataset's rollouts start where the candidate states put them (phyre's frame 0 is one 1/60 s step
+    # later, so falling objects have moved by a fraction of a pixel)
+    mine = worker.candidates(handle, 0, shard.actions)
+    a, b = BankBuilder(), BankBuilder()
+    st, cand = shard_states(shard, a), candidate_states(mine, b, shard.task)
+    np.testing.assert_allclose(cand["q"][:, 0], st["q"][:, 0], atol=0.05 / SCENE)
+    np.testing.assert_array_equal(cand["color"], st["color"])
+    keys = {i: k for k, i in a.keys.items()}, {i: k for k, i in b.keys.items()}
+    assert [keys[0][i] for i in st["obj_id"].ravel()] == [keys[1][i] for i in cand["obj_id"].ravel()]
+    for key, i in b.keys.items():
+        assert b.stats[i][0] == pytest.approx(a.stats[a.keys[key]][0], rel=0.02)  # same mask areas
+
+
+def test_analytic_scorer_agrees_with_the_simulator_on_true_rollouts(small):
+    agree, total = 0, 0
+    for shard in small:
+        bank = BankBuilder()
+        st = shard_states(shard, bank)
+        com, rot = true_motion(shard)
+        reached = goal_reached(goal_gap(bank.build(), st["obj_id"], shard.colors(), com, rot))
+        agree += int((reached == (shard.statuses > 0)).sum())
+        total += len(shard)
+    assert total == 60 and agree / total >= 0.9
+
+
+def test_goal_gap_is_the_distance_between_the_moved_masks(small):
+    shard = small.shard(2)
+    bank = BankBuilder()
+    st = shard_states(shard, bank)
+    com, rot = true_motion(shard)
+    gap = goal_gap(bank.build(), st["obj_id"], shard.colors(), com, rot)  # [K, T] px
+    from scipy import ndimage
+
+    from nff_vision.domains.phyre.goal import goal_objects
+
+    i, j = goal_objects(shard.colors())
+    for t in (0, 8, 16):
+        masks = shard.masks(0, slice(t, t + 1))[0]
+        dist = ndimage.distance_transform_edt(~masks[j])  # px from each pixel centre to the goal object
+        brute = dist[masks[i]].min() - 1.0 if not (masks[i] & masks[j]).any() else 0.0
+        assert gap[0, t] == pytest.approx(brute, abs=2.5)
+
+
+def test_frames_render_the_masks_at_low_resolution(small):
+    shard = small.shard(1)
+    bank = BankBuilder()
+    st = shard_states(shard, bank)
+    com, rot = true_motion(shard)
+    frames = FrameRenderer(bank.build(), 64).render(torch.from_numpy(st["obj_id"]),
+                                                    torch.from_numpy(st["color"].astype(np.int64)),
+                                                    torch.from_numpy(com).float(), torch.from_numpy(rot).float())
+    masks = shard.masks(3)  # [T, N, 256, 256]
+    for t in (0, 10, 16):
+        for n, c in enumerate(shard.colors()):
+            true = masks[t, n].reshape(64, 4, 64, 4).mean((1, 3))
+            err = np.abs(frames[3, t, c - 1].numpy() - true).sum() / true.sum()
+            assert err < 0.2  # coverage agrees up to the bilinear blur of the outline
+
+
+def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
+    torch.manual_seed(0)
+    traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)], 1.0)
+    traj.length.fill_(traj.q.shape[1])
+    cfg = ClassifierConfig(dim=32, depth=1, heads=2, dropout=0.0)
+    model = create_model("phyre_classifier", cfg).attach(bank.build())
+    train_cfg = api.classifier_train_config()
+    train_cfg.epochs, train_cfg.batch_size, train_cfg.lr, train_cfg.checkpoint_every = 150, 20, 3e-3, 150
+    fit(model, traj, train_cfg, tmp_path, progress=False, loss_fn=api.classifier_loss)
+    model.eval()
+    with torch.no_grad():
+        p = torch.sigmoid(model(model.frames(traj.q, traj.ctx, traj.valid)))
+    assert ((p > 0.5) == (traj.ctx["status"] > 0)).float().mean() == 1.0
+    m = api.binary_metrics(p.numpy(), traj.ctx["status"].numpy() > 0)
+    assert m["accuracy"] == 1.0 and m["auc"] == 1.0 and m["n"] == 20
+
+
+def test_binary_metrics_by_hand():
+    m = api.binary_metrics(np.array([0.9, 0.8, 0.3, 0.1]), np.array([True, False, True, False]))
+    assert m["accuracy"] == 0.5 and m["auc"] == 0.75
+    assert m["brier"] == pytest.approx((0.01 + 0.64 + 0.49 + 0.01) / 4)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """An unsharded and a 2-way sharded plan of the same 5 test tasks (one per template)."""
+    root = tmp_path_factory.mktemp("plan")
+    nff = load_model("models/phyre/nff.pt")
+    torch.manual_seed(0)
+    clf = create_model("phyre_classifier", ClassifierConfig(dim=32, depth=1, heads=2)).eval()
+    cfg = plan.PlanConfig(candidates=40, tasks_per_template=1)
+    plan.run(root / "whole", nff, clf, cfg, progress=False)
+    for i in (1, 0):
+        plan.run(root / "sharded", nff, clf, cfg, shard=(i, 2), progress=False)
+    return root, cfg
+
+
+def test_sharded_plan_merges_to_the_unsharded_one(planned, worker):
+    root, _ = planned
+    whole, sharded = plan.merge(root / "whole", worker), plan.merge(root / "sharded", worker)
+    assert whole["tasks"] == 5
+    for name in ("random", "analytic", "classifier"):
+        assert whole[name]["auccess"] == pytest.approx(sharded[name]["auccess"])
+        # our AUCCESS of the submitted attempts is phyre.Evaluator's
+        assert whole[name]["auccess"] == pytest.approx(whole[name]["auccess_phyre"], abs=1e-9)
+    for f in sorted((root / "whole" / "tasks").glob("*.json")):
+        a, b = json.loads(f.read_text()), json.loads((root / "sharded" / "tasks" / f.name).read_text())
+        assert a["attempts"] == b["attempts"]
+        for statuses in a["attempts"].values():  # valid attempts only, stopping at the first success
+            assert 0 not in statuses and len(statuses) <= 100 and all(s < 1 for s in statuses[:-1])
+
+
+def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_path):
+    root, cfg = planned
+    with pytest.raises(ValueError, match="another config"):
+        plan.run(root / "whole", None, None, plan.PlanConfig(candidates=41, tasks_per_template=1), progress=False)
+    (tmp_path / "p").mkdir()
+    (tmp_path / "p" / "plan.json").write_text(json.dumps({"config": {}, "tasks": ["00008:000"]}))
+    with pytest.raises(FileNotFoundError, match="1 of 1 tasks"):
+        plan.merge(tmp_path / "p")
+    import shutil
+
+    shutil.copytree(root / "whole", tmp_path / "c")
+    bad = sorted((tmp_path / "c" / "tasks").glob("*.json"))[0]
+    bad.write_text(bad.read_text()[:50])
+    with pytest.raises(ValueError, match=f"record {bad} is corrupt"):
+        plan.merge(tmp_path / "c")
+    with pytest.raises(ValueError, match="shard 2/2"):
+        plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)
