@@ -11,7 +11,8 @@
    simulator, AUCCESS beside the random baseline's on the same tasks;
 6. does the same with the shipped models (models/phyre/nff.pt, classifier.pt: trained on the full set).
 
-About 15 minutes on 2 cores. Data is reused by a second run; models and plans are redone.
+About 10 minutes on 2 cores (9 min measured, peak 2.2 GiB). Data is reused by a second run; models and plans
+are redone.
 """
 from __future__ import annotations
 

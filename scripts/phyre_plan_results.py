@@ -58,8 +58,8 @@ def classifier_line(ckpt: Path, rss: float | None) -> str:
     ck = read_checkpoint(ckpt)
     meta, tc, mc, hist = ck["meta"], ck["train_config"], ck["model_config"], ck["history"]
     return (f"`{ckpt}`: divided space-time attention, {mc['depth']} blocks of dim {mc['dim']}, {mc['heads']} heads, "
-            f"{mc['resolution']}² frames in {mc['patch']}² patches, every {mc['frame_stride']}. of {mc['frames']} "
-            f"frames; trained from scratch on {meta['n_train']} real rollouts of {meta['train_tasks']} tasks "
+            f"{mc['resolution']}² frames in {mc['patch']}² patches, {len(range(0, mc['frames'], mc['frame_stride']))} "
+            f"of the {mc['frames']} frames; weights of epoch {meta.get('selected_epoch', '?')} (lowest validation loss); trained from scratch on {meta['n_train']} real rollouts of {meta['train_tasks']} tasks "
             f"({100 * meta['solved_fraction']:.0f} % solved), {hist['epoch'][-1]} epochs, batch {tc['batch_size']}, "
             f"Adam {tc['lr']} cosine to {tc['lr_min']}, mirrored rollouts as augmentation; "
             f"{meta['wall_s'] / 60:.0f} min wall" + ("" if rss is None else f", peak memory {rss:.2f} GiB"))
