@@ -8,7 +8,6 @@ over rollouts, frames and objects in one ``index_add``; no Python loop over obje
 """
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from .states import CANVAS, SCENE, MaskBank
@@ -95,15 +94,3 @@ def frames_from_states(renderer: FrameRenderer, q: torch.Tensor, ctx: dict[str, 
     rotation = q[..., 2] / extent[:, None] - ctx["theta0"][:, None]
     return renderer.render(ctx["obj_id"], ctx["color"], com, rotation, valid)
 
-
-def to_numpy_rgb(frames: torch.Tensor) -> np.ndarray:
-    """``[..., 6, H, W]`` coverage → ``[..., H, W, 3]`` uint8 RGB in phyre's palette, row 0 at the top (for
-    looking at what the classifier sees)."""
-    from .masks import PALETTE
-
-    f = frames.detach().cpu().numpy()
-    rgb = np.full(f.shape[:-3] + f.shape[-2:] + (3,), 255.0)
-    for ch in range(N_CHANNELS):
-        a = f[..., ch, :, :, None]
-        rgb = rgb * (1 - a) + PALETTE[ch + 1].astype(np.float64) * a
-    return rgb[..., ::-1, :, :].astype(np.uint8)
