@@ -93,7 +93,8 @@ def score_one_task(w, model, clf, task: str, cache: np.ndarray) -> None:
     total = t_place + t_nff + t_goal + t_clf
     print(f"task {task}: {K} candidates ({V} valid, {len(st['obj_id'][0])} objects), 17 frames, ms / candidate:")
     print(f"  placement (phyre's validity checks, no simulation)  {per(t_place):6.2f}")
-    print(f"  NFF batched rollout ({model.integrator.method} {model.integrator.step_size} s)       {per(t_nff):6.2f}")
+    print(f"  {'NFF batched rollout (' + model.integrator.method + ' ' + str(model.integrator.step_size) + ' s)':<52}"
+          f"{per(t_nff):6.2f}")
     print(f"  analytic goal scorer                               {per(t_goal):6.2f}")
     print(f"  classifier (frames + attention)                    {per(t_clf):6.2f}")
     print(f"  real phyre simulate_action with images             {per(t_sim):6.2f}  "

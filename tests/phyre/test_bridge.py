@@ -25,6 +25,7 @@ def test_round_trip_matches_phyre(worker, fold):
     assert (len(fold["train"]), len(fold["dev"]), len(fold["test"])) == (1600, 400, 500)
     assert fold["tier"] == "ball"
     assert {t.split(":")[0] for t in fold["test"]} == {"00008", "00010", "00013", "00015", "00023"}
+    assert worker.relationships(fold["test"][:3]) == [[6]] * 3  # phyre's TOUCHING goal relation
     handle, scenes, feats = worker.init(fold["test"][:3])
     assert scenes.shape == (3, 256, 256) and scenes.dtype == np.uint8
     assert all(f.shape[1] == 14 for f in feats)

@@ -15,7 +15,8 @@ from nff_vision.domains.phyre.classifier import ClassifierConfig
 from nff_vision.domains.phyre.dataset import GenerateConfig, action_cache, generate
 from nff_vision.domains.phyre.frames import FrameRenderer
 from nff_vision.domains.phyre.goal import goal_gap, goal_reached
-from nff_vision.domains.phyre.states import SCENE, BankBuilder, candidate_states, shard_states, states_from_shards
+from nff_vision.domains.phyre.states import (SCENE, BankBuilder, candidate_states, shard_motion, shard_states,
+                                             states_from_shards)
 
 # three templates with different goal objects (purple floor, blue ball, purple jar)
 SMALL = GenerateConfig(template_ids=("00000", "00004", "00012"), tasks_per_template=2, actions_per_task=10,
@@ -31,12 +32,6 @@ def small(tmp_path_factory):
 def worker():
     with PhyreWorker() as w:
         yield w
-
-
-def true_motion(shard):
-    com = shard.features[..., :2].astype(np.float64) * SCENE
-    theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)
-    return com, theta - theta[:, :1]
 
 
 def test_candidates_are_placed_as_phyre_places_them(small, worker):
@@ -64,7 +59,7 @@ def test_analytic_scorer_agrees_with_the_simulator_on_true_rollouts(small):
     for shard in small:
         bank = BankBuilder()
         st = shard_states(shard, bank)
-        com, rot = true_motion(shard)
+        com, rot = shard_motion(shard)
         reached = goal_reached(goal_gap(bank.build(), st["obj_id"], shard.colors(), com, rot))
         agree += int((reached == (shard.statuses > 0)).sum())
         total += len(shard)
@@ -75,7 +70,7 @@ def test_goal_gap_is_the_distance_between_the_moved_masks(small):
     shard = small.shard(2)
     bank = BankBuilder()
     st = shard_states(shard, bank)
-    com, rot = true_motion(shard)
+    com, rot = shard_motion(shard)
     gap = goal_gap(bank.build(), st["obj_id"], shard.colors(), com, rot)  # [K, T] px
     from scipy import ndimage
 
@@ -93,7 +88,7 @@ def test_frames_render_the_masks_at_low_resolution(small):
     shard = small.shard(1)
     bank = BankBuilder()
     st = shard_states(shard, bank)
-    com, rot = true_motion(shard)
+    com, rot = shard_motion(shard)
     frames = FrameRenderer(bank.build(), 64).render(torch.from_numpy(st["obj_id"]),
                                                     torch.from_numpy(st["color"].astype(np.int64)),
                                                     torch.from_numpy(com).float(), torch.from_numpy(rot).float())
@@ -172,5 +167,7 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
     bad.write_text(bad.read_text()[:50])
     with pytest.raises(ValueError, match=f"record {bad} is corrupt"):
         plan.merge(tmp_path / "c")
+    with pytest.raises(ValueError, match="candidates=0"):
+        plan.PlanConfig(candidates=0)
     with pytest.raises(ValueError, match="shard 2/2"):
         plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)

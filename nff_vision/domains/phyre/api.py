@@ -16,7 +16,7 @@ from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
 from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays
 from .render import iou, render_rollout
-from .states import SCENE, STATIC_COLORS, BankBuilder, shard_states, states_from_shards
+from .states import SCENE, STATIC_COLORS, BankBuilder, shard_motion, shard_states, states_from_shards
 
 
 def phyre_train_config() -> TrainConfig:
@@ -287,9 +287,7 @@ def score_shard(nff, classifier, shard: Shard) -> dict[str, np.ndarray]:
     b = bank.build()
     classifier.attach(b)
     obj_id, color = torch.from_numpy(st["obj_id"]), torch.from_numpy(st["color"].astype(np.int64))
-    true_com = shard.features[..., :2].astype(np.float64) * SCENE
-    theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)
-    motions = {"true": (true_com, theta - theta[:, :1])}
+    motions = {"true": shard_motion(shard)}
     pred = predict_states(nff, st, bank, shard.images.shape[1], allow_nonfinite=True)
     motions["nff"] = (pred["com"], pred["rotation"])
     out = {"label": shard.statuses > 0}

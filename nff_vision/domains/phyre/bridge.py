@@ -202,6 +202,10 @@ class PhyreWorker:
         feats = np.split(out["features"], np.cumsum(out["object_counts"])[:-1])
         return h["handle"], out["scenes"], feats
 
+    def relationships(self, task_ids: Sequence[str], tier: str = "ball") -> list[list[int]]:
+        """phyre's goal relations of each task (``phyre.SpatialRelationship`` codes; 6 = TOUCHING)."""
+        return self.call("relationships", task_ids=list(task_ids), tier=tier)[0]["relationships"]
+
     def simulate(self, handle: int, task_index: int, actions: np.ndarray, stride: int = 60,
                  need_images: bool = True, need_featurized_objects: bool = False) -> Rollouts:
         actions = np.asarray(actions, dtype=np.float64).reshape(-1, 3)

@@ -1,8 +1,8 @@
 """The analytic scorer: PHYRE's goal relation read from (predicted) object masks, with no learning.
 
 Every ball-tier task has one goal: the green object must touch the blue or purple one (phyre's
-``TOUCHING`` relation, checked for all 2,500 tasks of the ball tier), and a rollout is solved when they
-keep touching for 3 s. Given rigid motions of the frame-0 masks, the gap between the two moved masks is
+``TOUCHING`` relation; ``scripts/phyre_goal_rule.py`` checks this for all 2,500 ball-tier tasks), and a
+rollout is solved when they keep touching for 3 s. Given rigid motions of the frame-0 masks, the gap between the two moved masks is
 the smallest signed distance from one mask's outline pixels to the other's surface (each mask's signed
 distance field moves with it), taken both ways. A candidate's score is the negated worst gap over its
 best window of ``window`` consecutive frames: it is ``>= -tolerance`` exactly when the objects are seen
@@ -18,8 +18,8 @@ from . import contact
 from .states import CANVAS, SCENE, MaskBank
 
 GREEN, BLUE, PURPLE = 2, 3, 4
-# Chosen on real rollouts of the training tasks (one shard in seven of cross fold 1, 1,710 rollouts): with
-# these, the rule reproduces phyre's solved label on 99.4 % of them (tests/phyre/test_goal.py checks it).
+# Chosen on real rollouts of the training tasks (one shard in seven of cross fold 1, 1,740 rollouts) by
+# scripts/phyre_goal_rule.py: with these, the rule reproduces phyre's solved label on 99.4 % of them.
 TOLERANCE_PX = 2.5  # touching: gap at most this (mask pixels are 1 px; the SDF grid has 4-px cells)
 WINDOW = 4  # frames 1 s apart: touching in 4 consecutive frames spans the 3 s phyre asks for
 

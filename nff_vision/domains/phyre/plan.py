@@ -41,6 +41,13 @@ class PlanConfig:
     batch: int = 500  # candidates per NFF rollout batch
     seed: int = 0  # of the random baseline's orders
 
+    def __post_init__(self) -> None:
+        if not 1 <= self.candidates <= 100_000:
+            raise ValueError(f"candidates={self.candidates}: the action cache has 100,000 actions; ask for 1 to 100000")
+        if self.tasks_per_template < 0 or self.batch < 1:
+            raise ValueError(f"tasks_per_template={self.tasks_per_template} must be >= 0 (0 = all) and "
+                             f"batch={self.batch} >= 1")
+
 
 def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
     """The fold's test tasks (optionally the first ``tasks_per_template`` of each template), sorted."""

@@ -122,6 +122,18 @@ def disc_radii(shapes: ObjectShapes) -> np.ndarray:
     return out
 
 
+def shard_angles(shard: Shard) -> np.ndarray:
+    """``[K, T, N]`` every object's angle (rad), unwrapped over time."""
+    return np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)
+
+
+def shard_motion(shard: Shard) -> tuple[np.ndarray, np.ndarray]:
+    """The real rollouts as rigid motions of the frame-0 masks: centres of mass ``[K, T, N, 2]`` (px) and
+    rotations since frame 0 ``[K, T, N]`` (rad), as the model predicts them."""
+    theta = shard_angles(shard)
+    return shard.features[..., :2].astype(np.float64) * SCENE, theta - theta[:, :1]
+
+
 def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> dict[str, np.ndarray]:
     """Arrays of one shard's K rollouts: q, qd ``[K, T, N, 3]``, length, obj_id, color ``[K, N]``."""
     K, T, N = shard.features.shape[:3]
@@ -135,7 +147,7 @@ def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> 
             key = ("ball", float(shard.ball_radius[k])) if n == N - 1 else (shard.task, n)
             obj_id[k, n] = bank.add(key, masks[n], com[n], discs[n])
     extent = np.array([bank.stats[i][2] for i in obj_id.ravel()], np.float64).reshape(K, 1, N)
-    theta = np.unwrap(shard.features[..., 2].astype(np.float64) * 2 * np.pi, axis=1)  # [K, T, N]
+    theta = shard_angles(shard)
     q = np.concatenate([shard.features[..., :2].astype(np.float64), (theta * extent)[..., None]], -1)
     v = shard.velocities.astype(np.float64)
     qd = np.concatenate([v[..., :2] / SCENE, (v[..., 2] * extent)[..., None]], -1)

@@ -114,6 +114,14 @@ def do_simulate(req, arrays):
     return {}, out
 
 
+def do_relationships(req, arrays):
+    """phyre's goal relations (``task.relationships``) of each task, without keeping a simulator."""
+    import phyre
+
+    sim = phyre.initialize_simulator(req["task_ids"], req["tier"])
+    return {"relationships": [[int(r) for r in t.relationships] for t in sim._tasks]}, {}
+
+
 def do_action_cache(req, arrays):
     import phyre
 
@@ -273,7 +281,8 @@ def do_candidates(req, arrays):
 
 METHODS = {"ping": do_ping, "get_fold": do_get_fold, "init": do_init, "simulate": do_simulate,
            "action_cache": do_action_cache, "evaluator": do_evaluator, "geometry": do_geometry,
-           "raster": do_raster, "collect": do_collect, "candidates": do_candidates}
+           "raster": do_raster, "collect": do_collect, "candidates": do_candidates,
+           "relationships": do_relationships}
 
 
 def main():
