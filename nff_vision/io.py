@@ -85,3 +85,23 @@ def read_npz(path: str | os.PathLike, fields: tuple[str, ...] = (), sha256: str 
     if missing:
         raise DataFileError(f"{path}: missing field(s) {missing}")
     return arrays
+
+
+def check_arrays(a: dict[str, np.ndarray], where: str, what: str, fields: tuple[str, ...],
+                 shapes: dict[str, tuple[int, ...]], floats: tuple[str, ...]) -> None:
+    """The checks every trajectory file format shares; ``DataFileError`` names the file and the field.
+
+    Every name of ``fields`` is present, each of ``shapes`` has that shape, and each of ``floats`` is a
+    floating-point array without NaN or inf.
+    """
+    missing = [f for f in fields if f not in a]
+    if missing:
+        raise DataFileError(f"{where}: missing field(s) {missing}; {what} needs {list(fields)}")
+    for f, shape in shapes.items():
+        if a[f].shape != shape:
+            raise DataFileError(f"{where}: field {f!r} must have shape {shape}, got {a[f].shape}")
+    for f in floats:
+        if not np.issubdtype(a[f].dtype, np.floating):
+            raise DataFileError(f"{where}: field {f!r} must be floating point, got {a[f].dtype}")
+        if not np.isfinite(a[f]).all():
+            raise DataFileError(f"{where}: field {f!r} contains NaN or inf")

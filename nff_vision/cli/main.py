@@ -4,13 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import nbody, phyre
+from . import iphyre, nbody, phyre
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nff", description="Neural Force Fields: learn, predict, plan.")
     sub = p.add_subparsers(dest="domain", required=True)
     nbody.add_parser(sub)
+    iphyre.add_parser(sub)
     phyre.add_parser(sub)
     return p
 

@@ -50,15 +50,21 @@ class Trajectories:
     def compact(self) -> "Trajectories":
         """The same trajectories without the trailing object slots that are padding in all of them.
 
-        Per-object ctx fields (``[S, N, ...]``) are cut too. Losses and forces ignore padding, so nothing
-        changes but the cost: a batch of small scenes no longer pays for the largest scene's padding.
+        Per-object ctx fields (``[S, N, ...]``) are cut too, per-pair ones (``[S, N, N, ...]``) on both axes.
+        Losses and forces ignore padding, so nothing changes but the cost: a batch of small scenes no longer
+        pays for the largest scene's padding.
         """
         N = self.q.shape[2]
         used = self.valid.any(0).nonzero()
         n = int(used[-1]) + 1 if len(used) else 1
         if n == N:
             return self
-        ctx = {k: (v[:, :n] if v.dim() >= 2 and v.shape[1] == N else v) for k, v in self.ctx.items()}
+        def cut(v: torch.Tensor) -> torch.Tensor:
+            if v.dim() >= 3 and v.shape[1] == v.shape[2] == N:  # per pair of objects
+                return v[:, :n, :n]
+            return v[:, :n] if v.dim() >= 2 and v.shape[1] == N else v
+
+        ctx = {k: cut(v) for k, v in self.ctx.items()}
         return Trajectories(self.q[:, :, :n], self.qd[:, :, :n], self.length, self.valid[:, :n], self.dt, ctx)
 
     def truncate(self, frames: int) -> "Trajectories":
@@ -79,10 +85,13 @@ class Trajectories:
 def segments(traj: Trajectories, frames: int, stride: int = 1) -> Trajectories:
     """Every window of ``frames`` consecutive valid frames (starts ``stride`` apart), as trajectories.
 
-    A trajectory of length L gives ``(L - frames) // stride + 1`` windows; ctx is repeated per window.
+    A trajectory of length L gives ``(L - frames) // stride + 1`` windows; ctx is repeated per window, except
+    ``ctx['t0']`` (the time of frame 0, where a domain keeps one), which moves to each window's start.
     """
     if frames < 2:
         raise ValueError(f"a training segment needs at least 2 frames, got {frames}")
+    if stride < 1:
+        raise ValueError(f"segment stride must be >= 1 frame, got {stride}")
     S, T = traj.q.shape[:2]
     if T < frames:
         raise ValueError(f"trajectories have {T} frames, fewer than the segment length {frames}")
@@ -93,4 +102,7 @@ def segments(traj: Trajectories, frames: int, stride: int = 1) -> Trajectories:
     q = traj.q[s_idx[:, None], t_idx]  # [W, frames, N, D]
     qd = traj.qd[s_idx[:, None], t_idx]
     length = torch.full((len(s_idx),), frames, dtype=traj.length.dtype, device=traj.q.device)
-    return Trajectories(q, qd, length, traj.valid[s_idx], traj.dt, {k: v[s_idx] for k, v in traj.ctx.items()})
+    ctx = {k: v[s_idx] for k, v in traj.ctx.items()}
+    if "t0" in ctx:  # the time of each window's first frame, for models whose forces depend on absolute time
+        ctx["t0"] = ctx["t0"] + starts[k_idx].to(ctx["t0"].dtype) * traj.dt
+    return Trajectories(q, qd, length, traj.valid[s_idx], traj.dt, ctx)

@@ -34,8 +34,15 @@ class LearnedSimulator(nn.Module):
             self.log_inv_mass = nn.Parameter(torch.zeros(dims))
         self.last_nfe = 0
 
-    def acceleration(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``[B, N, D]`` generalised acceleration; zero for objects that are not movable."""
+    def acceleration(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
+                     t: torch.Tensor | None = None) -> torch.Tensor:
+        """``[B, N, D]`` generalised acceleration; zero for objects that are not movable.
+
+        A force model with ``uses_time = True`` also gets the integration time as ``ctx['t']`` (a scalar,
+        relative to ``ctx['t0']`` where the domain keeps one), e.g. to remove objects at set times.
+        """
+        if getattr(self.force, "uses_time", False):
+            ctx = {**ctx, "t": t if t is not None else q.new_zeros(())}
         f = self.force(q, qd, ctx).float()
         if self.mass == "explicit":
             m = ctx["mass"]
@@ -59,7 +66,7 @@ class LearnedSimulator(nn.Module):
 
         def field(t: torch.Tensor, y: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
             q, qd = y
-            return qd, self.acceleration(q, qd, ctx)
+            return qd, self.acceleration(q, qd, ctx, t)
 
         cfg = self.integrator
         (q, qd), self.last_nfe = odeint(field, (q0, qd0), times, cfg.method, cfg.step_size, cfg.tol)

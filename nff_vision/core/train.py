@@ -29,6 +29,7 @@ class TrainConfig:
 
     epochs: int = 5000
     segment: int = 5  # frames per training segment (paper: 50-step trajectories -> 5-step segments)
+    segment_stride: int = 1  # frames between segment starts: 1 = every window; segment - 1 = every transition once
     batch_size: int = 2250  # segments per step (paper: 50 trajectories x 45 segments)
     lr: float = 5e-4
     lr_min: float = 1e-7
@@ -114,8 +115,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     device = next(model.parameters()).device
-    segs = segments(train, cfg.segment).to(device)
-    val_segs = segments(val, cfg.segment).to(device) if val is not None else None
+    segs = segments(train, cfg.segment, cfg.segment_stride).to(device)
+    val_segs = segments(val, cfg.segment, cfg.segment_stride).to(device) if val is not None else None
     steps_per_epoch = math.ceil(len(segs) / cfg.batch_size)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch, eta_min=cfg.lr_min)
@@ -124,7 +125,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     last = out_dir / "last.pt"
     if resume and last.exists():
         ck = read_checkpoint(last)
-        if ck.get("train_config") != to_dict(cfg):
+        saved = {**to_dict(TrainConfig()), **ck.get("train_config", {})}  # fields added since keep their defaults
+        if saved != to_dict(cfg):
             raise ValueError(f"{last} belongs to a run with another training config ({ck.get('train_config')}); "
                              "resume it with that config, or train into a new --out directory")
         model.load_state_dict(ck["state_dict"])

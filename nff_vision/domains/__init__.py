@@ -2,3 +2,4 @@
 from .nbody import model as _nbody_model  # noqa: F401
 from .phyre import classifier as _phyre_classifier  # noqa: F401
 from .phyre import model as _phyre_model  # noqa: F401
+from .iphyre import model as _iphyre_model  # noqa: F401

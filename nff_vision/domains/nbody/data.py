@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ...core.data import Trajectories
-from ...io import DataFileError, atomic_path, read_npz
+from ...io import DataFileError, atomic_path, check_arrays, read_npz
 
 FIELDS = ("pos", "vel", "mass", "n_bodies", "length", "dt", "case")
 
@@ -41,22 +41,13 @@ def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def validate(a: dict[str, np.ndarray], where: str) -> None:
-    missing = [f for f in FIELDS if f not in a]
-    if missing:
-        raise DataFileError(f"{where}: missing field(s) {missing}; an N-body file needs {list(FIELDS)}")
+    check_arrays(a, where, "an N-body file", FIELDS, {}, ())
     pos = a["pos"]
     if pos.ndim != 4 or pos.shape[-1] != 3:
         raise DataFileError(f"{where}: field 'pos' must be [S, T, N, 3], got shape {pos.shape}")
     S, T, N, _ = pos.shape
     expect = {"vel": (S, T, N, 3), "mass": (S, N), "n_bodies": (S,), "length": (S,), "dt": (), "case": (S,)}
-    for f, shape in expect.items():
-        if a[f].shape != shape:
-            raise DataFileError(f"{where}: field {f!r} must have shape {shape}, got {a[f].shape}")
-    for f in ("pos", "vel", "mass", "dt"):
-        if not np.issubdtype(a[f].dtype, np.floating):
-            raise DataFileError(f"{where}: field {f!r} must be floating point, got {a[f].dtype}")
-        if not np.isfinite(a[f]).all():
-            raise DataFileError(f"{where}: field {f!r} contains NaN or inf")
+    check_arrays(a, where, "an N-body file", FIELDS, expect, ("pos", "vel", "mass", "dt"))
     nb, ln = a["n_bodies"], a["length"]
     if (nb < 1).any() or (nb > N).any():
         raise DataFileError(f"{where}: field 'n_bodies' must lie in [1, {N}]")

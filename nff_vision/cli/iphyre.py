@@ -1,0 +1,125 @@
+"""``nff iphyre <verb>``: a thin layer over ``nff_vision.domains.iphyre``."""
+from __future__ import annotations
+
+import argparse
+
+from .common import add_train_parser, report
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("iphyre", help="I-PHYRE games (iphyre on pymunk): prediction and interactive planning")
+    v = p.add_subparsers(dest="verb", required=True)
+
+    g = v.add_parser("generate", help="play random elimination sequences: train/val/within/cross splits")
+    g.add_argument("--out", default="data/generated/iphyre")
+    g.add_argument("--splits", default="train,val,within,cross")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--overwrite", action="store_true")
+    g.set_defaults(func=_generate)
+
+    add_train_parser(v, "train the I-PHYRE NFF", "data/generated/iphyre", "runs/iphyre", "models/iphyre/config.json",
+                     "train.epochs=10", _train)
+
+    e = v.add_parser("evaluate", help="Table 1 I-PHYRE columns (within, cross) beside the constant-velocity baseline")
+    e.add_argument("--ckpt", default="models/iphyre/nff.pt")
+    e.add_argument("--data", default="data/generated/iphyre")
+    e.add_argument("--splits", default="within,cross")
+    e.add_argument("--json", default=None)
+    e.set_defaults(func=_evaluate)
+
+    pl = v.add_parser("plan", help="5-round interactive planning with refinement (Table A5)")
+    pl.add_argument("--ckpt", default="models/iphyre/nff.pt")
+    pl.add_argument("--out", default="runs/iphyre_plan", help="one record per game here (resumable)")
+    pl.add_argument("--games", default="cross", help="cross, basic, or comma-separated game names")
+    pl.add_argument("--candidates", type=int, default=500)
+    pl.add_argument("--rounds", type=int, default=5)
+    pl.add_argument("--trials", type=int, default=20)
+    pl.add_argument("--refine-epochs", type=int, default=30)
+    pl.add_argument("--step-size", type=float, default=0.0, help="integration step of planning rollouts (0 = the model's)")
+    pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th game from the i-th")
+    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--json", default=None)
+    pl.set_defaults(func=_plan)
+
+    r = v.add_parser("rollout", help="picture: true (black) vs predicted (colour) paths of plays")
+    r.add_argument("--ckpt", default="models/iphyre/nff.pt")
+    r.add_argument("--game", action="append", required=True, help="repeatable; a game name")
+    r.add_argument("--actions", action="append", required=True,
+                   help="repeatable, one per --game: elimination times per eliminable block, e.g. 0,1.2")
+    r.add_argument("--out", default="out/iphyre_rollout.png")
+    r.set_defaults(func=_rollout)
+
+    f = v.add_parser("forces", help="force responses under controlled variations (Fig. A1)")
+    f.add_argument("--ckpt", default="models/iphyre/nff.pt")
+    f.add_argument("--out", default="out/iphyre_forces.png")
+    f.add_argument("--json", default=None)
+    f.set_defaults(func=_forces)
+
+
+def _generate(a: argparse.Namespace) -> None:
+    from ..domains.iphyre.generate import generate
+
+    for split, path in generate(a.out, a.splits.split(","), a.seed, a.overwrite).items():
+        print(f"{split}: {path}")
+
+
+def _train(a: argparse.Namespace) -> None:
+    from ..domains.iphyre.api import load_experiment, train
+
+    print(f"wrote {train(a.data, a.out, load_experiment(a.config, a.set), device=a.device)}")
+
+
+def _evaluate(a: argparse.Namespace) -> None:
+    from ..domains.iphyre.api import evaluate
+
+    report(evaluate(a.ckpt, a.data, tuple(a.splits.split(","))), a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
+
+
+def _plan(a: argparse.Namespace) -> None:
+    from ..domains.iphyre.plan import PlanConfig, run
+    from ..io import write_json
+
+    cfg = PlanConfig(candidates=a.candidates, rounds=a.rounds, trials=a.trials, seed=a.seed, games=a.games,
+                     refine_epochs=a.refine_epochs, step_size=a.step_size)
+    i, n = (int(x) for x in a.shard.split("/"))
+    res = run(a.ckpt, a.out, cfg, shard=(i, n))
+    print(f"cumulative success over {res['games']} games x {res['trials']} trials")
+    for variant in ("refined", "fixed", "random"):
+        if variant in res:
+            r = res[variant]
+            sem = lambda i: r[f"round{i + 1}_sem"]  # noqa: E731
+            print(f"{variant:<8}" + "".join(f"  R{i + 1} {r[f'round{i + 1}']:.2f}" + (f" ± {sem(i):.2f}" if sem(i) is not None else "")
+                                             for i in range(cfg.rounds)))
+    if a.json:
+        write_json(a.json, res)
+        print(f"wrote {a.json}")
+
+
+def _rollout(a: argparse.Namespace) -> None:
+    from ..core.checkpoint import load_model
+    from ..domains.iphyre.api import rollout
+    from ..domains.iphyre.data import stack, to_trajectories
+    from ..domains.iphyre.simulate import play
+    from ..domains.iphyre.viz import plot_plays
+
+    if len(a.game) != len(a.actions):
+        raise ValueError(f"give one --actions per --game ({len(a.game)} games, {len(a.actions)} action lists)")
+    eps = [play(g, [float(t) for t in acts.split(",")]) for g, acts in zip(a.game, a.actions)]
+    traj = to_trajectories(stack(eps))
+    plot_plays(traj, rollout(load_model(a.ckpt), traj),
+               [f"{e.game} {[round(float(t), 2) for t in e.actions]} ({'solved' if e.success else 'failed'})" for e in eps], a.out)
+    print(f"wrote {a.out}")
+
+
+def _forces(a: argparse.Namespace) -> None:
+    from ..core.checkpoint import load_model
+    from ..domains.iphyre.forces import plot, responses, summary
+    from ..io import write_json
+
+    res = responses(load_model(a.ckpt))
+    plot(res, a.out)
+    res["summary"] = summary(res)
+    json_path = a.json or str(a.out).rsplit(".", 1)[0] + ".json"
+    write_json(json_path, res)
+    print(", ".join(f"{k} {v:.3g}" for k, v in res["summary"].items()))
+    print(f"wrote {a.out} and {json_path}")

@@ -1,0 +1,121 @@
+"""I-PHYRE experiments as functions: train, evaluate (Table 1 I-PHYRE columns), rollouts for planning."""
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ...config import to_dict
+from ...core.checkpoint import save_checkpoint
+from ...core.data import Trajectories
+from ...core.experiment import Experiment, read_experiment
+from ...core.metrics import mean_sem, summarize, trajectory_metrics
+from ...core.registry import create_model
+from ...core.train import TrainConfig, fit, segment_loss
+from .data import ANGLE_SCALE, load_trajectories
+
+
+def iphyre_train_config() -> TrainConfig:
+    """Appendix C.1: 6-frame segments, lr 5e-4 → 1e-5 (cosine), weight decay 1e-5, 3000 epochs; a batch is
+    six trajectories' worth of segments. Ours: an epoch visits every frame transition once (segments
+    start 5 frames apart), and matmuls run in bf16 (integration stays fp32)."""
+    return TrainConfig(epochs=3000, segment=6, segment_stride=5, batch_size=150, lr=5e-4, lr_min=1e-5,
+                       weight_decay=1e-5, autocast_bf16=True, checkpoint_every=25, grad_clip=1.0)
+
+
+@dataclasses.dataclass
+class ExperimentConfig(Experiment):
+    """What ``nff iphyre train`` runs."""
+
+    model: str = "iphyre_nff"
+    train: TrainConfig = dataclasses.field(default_factory=iphyre_train_config)
+
+
+def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> ExperimentConfig:
+    return read_experiment(ExperimentConfig, path, overrides)
+
+
+def dynamic_only(traj: Trajectories) -> Trajectories:
+    """The same trajectories with only their moving objects counted as valid (losses and metrics)."""
+    return dataclasses.replace(traj, valid=traj.valid & (traj.ctx["dynamic"] > 0))
+
+
+def dynamic_loss(model: torch.nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:
+    """The core's rollout MSE over moving objects only (static ones are exact by construction)."""
+    return segment_loss(model, dynamic_only(batch), cfg)
+
+
+def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,
+          train_traj: Trajectories | None = None, progress: bool = True, device: str = "cpu",
+          init: torch.nn.Module | None = None) -> Path:
+    """Trains on ``train.npz`` (validating on ``val.npz`` when present); returns ``out_dir/model.pt``.
+
+    ``train_traj`` replaces the training file (planning refines on observed plays); ``init`` starts from a
+    model's weights instead of a fresh one.
+    """
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    torch.manual_seed(exp.train.seed)
+    model = create_model(exp.model, exp.model_config).to(device)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
+    tr = train_traj if train_traj is not None else load_trajectories(data_dir / "train.npz")
+    val_path = data_dir / "val.npz"
+    val = load_trajectories(val_path) if train_traj is None and val_path.exists() else None
+    meta = {"data": str(data_dir), "experiment": to_dict(exp), "n_train": len(tr)}
+    hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta, loss_fn=dynamic_loss)
+    final = out_dir / "model.pt"
+    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
+                    meta={**meta, "wall_s": hist["wall_s"][-1] if hist["wall_s"] else 0.0})
+    return final
+
+
+@torch.no_grad()
+def rollout(model: torch.nn.Module, traj: Trajectories, frames: int | None = None, batch: int = 200) -> torch.Tensor:
+    """``[S, T, N, 3]`` predicted ``q`` of every trajectory from its first frame (everything at rest)."""
+    model.eval()
+    out = [model.simulate(traj.select(slice(i, i + batch)), frames=frames)[0] for i in range(0, len(traj), batch)]
+    return torch.cat(out)
+
+
+def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
+    """Table 1 metrics on the centres (canvas units) of moving objects, each trajectory's own length; plus
+    the RMSE of moving bars' orientations (rad, unwrapped, never clipped)."""
+    dyn = dynamic_only(traj)
+    res = summarize(trajectory_metrics(pred[..., :2], traj.q[..., :2], dyn.valid, traj.length))
+    bars = dyn.valid & (traj.ctx["ball"] < 0.5)
+    frames = torch.arange(traj.n_frames)[None, :, None] < traj.length[:, None, None]
+    m = (frames & bars[:, None]).double()
+    keep = m.sum((1, 2)) > 0
+    err = ((pred[..., 2] - traj.q[..., 2]).double() / ANGLE_SCALE) ** 2
+    per = (err * m).sum((1, 2))[keep] / m.sum((1, 2))[keep]
+    res["angle_rmse"], res["angle_rmse_sem"] = mean_sem(per.sqrt())
+    return res
+
+
+def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
+             splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True) -> dict[str, dict[str, Any]]:
+    """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
+    times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest)."""
+    from ...core.checkpoint import load_model
+
+    model = load_model(ckpt) if not isinstance(ckpt, torch.nn.Module) else ckpt
+    out: dict[str, dict[str, Any]] = {}
+    for split in splits:
+        path = Path(data_dir) / f"{split}.npz"
+        if not path.exists():
+            continue
+        traj = load_trajectories(path)
+        t0 = time.perf_counter()
+        pred = rollout(model, traj)
+        if not torch.isfinite(pred).all():
+            raise FloatingPointError(f"{path}: the model's rollout of {int((~torch.isfinite(pred)).any(-1).any(-1).any(-1).sum())} "
+                                     "trajectories contains NaN or inf")
+        out[split] = {**metrics(pred, traj), "rollout_s": time.perf_counter() - t0}
+        if baseline:
+            still = traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
+            out[f"{split}_static"] = metrics(still, traj)
+    return out

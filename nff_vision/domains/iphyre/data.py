@@ -1,0 +1,126 @@
+"""I-PHYRE trajectory files: the on-disk format, its validation, and the core ``Trajectories`` view.
+
+One ``.npz`` per split, written atomically (``io.write_npz``); objects are padded to 12 and frames to 150.
+
+============  =================  ==================================================================
+field         shape / dtype      meaning
+============  =================  ==================================================================
+pos           [S, T, N, 2] f     object centres, px (y down, canvas 600 × 600)
+angle         [S, T, N] f        orientation, rad (bar: segment direction; ball: body rotation)
+vel           [S, T, N, 2] f     linear velocity, px/s
+omega         [S, T, N] f        angular velocity, rad/s
+half_length   [S, N] f           half the segment length of a bar, px (0: ball)
+radius        [S, N] f           px (bars: 10)
+ball          [S, N] bool        the object is a ball
+eliminable    [S, N] bool        a grey block the player may remove
+dynamic       [S, N] bool        moves under physics (static otherwise)
+elim_time     [S, N] f           when the object was removed, s (inf: never)
+bond          [S, N, N] int8     1 pin joint, 2 damped spring between two objects (symmetric)
+n_objects     [S] int            real objects (they come first)
+length        [S] int            recorded frames (ends when something leaves the canvas, see simulate)
+success       [S] bool           every red ball left through the bottom within 15 s (the game's label)
+actions       [S, 6] f           elimination time per eliminable block in object order (0: never)
+game          [S] str            game name
+dt            [] f               time between frames (0.1 s)
+============  =================  ==================================================================
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+
+from ...core.data import Trajectories
+from ...io import DataFileError, check_arrays, read_npz, write_npz
+from . import games as G
+from .simulate import Episode
+
+FIELDS = ("pos", "angle", "vel", "omega", "half_length", "radius", "ball", "eliminable", "dynamic", "elim_time",
+          "bond", "n_objects", "length", "success", "actions", "game", "dt")
+ANGLE_SCALE = 0.1  # the model's angle coordinate is 0.1 θ (rad), so a bar's rotation weighs like its motion
+
+
+def stack(episodes: list[Episode], n_max: int = G.MAX_OBJECTS, frames: int = 150) -> dict[str, np.ndarray]:
+    """Pads and stacks recorded episodes into the arrays of one split file."""
+    S = len(episodes)
+    a = {"pos": np.zeros((S, frames, n_max, 2), np.float32), "angle": np.zeros((S, frames, n_max), np.float32),
+         "vel": np.zeros((S, frames, n_max, 2), np.float32), "omega": np.zeros((S, frames, n_max), np.float32),
+         "half_length": np.zeros((S, n_max), np.float32), "radius": np.zeros((S, n_max), np.float32),
+         "ball": np.zeros((S, n_max), bool), "eliminable": np.zeros((S, n_max), bool),
+         "dynamic": np.zeros((S, n_max), bool), "elim_time": np.full((S, n_max), np.inf, np.float32),
+         "bond": np.zeros((S, n_max, n_max), np.int8), "n_objects": np.zeros(S, np.int64),
+         "length": np.zeros(S, np.int64), "success": np.zeros(S, bool),
+         "actions": np.zeros((S, G.MAX_ELIMINABLE), np.float32), "game": np.array([e.game for e in episodes]),
+         "dt": np.float32(1.0 / G.FPS_OUT)}
+    for i, e in enumerate(episodes):
+        n, L = e.n_objects, e.length
+        for k in ("pos", "angle", "vel", "omega"):
+            a[k][i, :L, :n] = getattr(e, k)[:L]
+        for k in ("half_length", "radius", "ball", "eliminable", "dynamic", "elim_time"):
+            a[k][i, :n] = getattr(e, k)
+        a["bond"][i, :n, :n] = e.bond
+        a["n_objects"][i], a["length"][i], a["success"][i] = n, L, e.success
+        a["actions"][i, :len(e.actions)] = e.actions
+    return a
+
+
+def save(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> str:
+    validate(arrays, str(path))
+    return write_npz(path, arrays)
+
+
+def load(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Reads and validates a split file; ``DataFileError`` names the file and the field."""
+    arrays = read_npz(path)
+    validate(arrays, str(path))
+    return arrays
+
+
+def validate(a: dict[str, np.ndarray], where: str) -> None:
+    check_arrays(a, where, "an I-PHYRE file", FIELDS, {}, ())
+    if a["pos"].ndim != 4 or a["pos"].shape[-1] != 2:
+        raise DataFileError(f"{where}: field 'pos' must be [S, T, N, 2], got shape {a['pos'].shape}")
+    S, T, N, _ = a["pos"].shape
+    shapes = {"angle": (S, T, N), "vel": (S, T, N, 2), "omega": (S, T, N), "half_length": (S, N), "radius": (S, N),
+              "ball": (S, N), "eliminable": (S, N), "dynamic": (S, N), "elim_time": (S, N), "bond": (S, N, N),
+              "n_objects": (S,), "length": (S,), "success": (S,), "actions": (S, G.MAX_ELIMINABLE), "game": (S,),
+              "dt": ()}
+    check_arrays(a, where, "an I-PHYRE file", FIELDS, shapes,
+                 ("pos", "angle", "vel", "omega", "half_length", "radius", "actions", "dt"))
+    if np.isnan(a["elim_time"]).any():
+        raise DataFileError(f"{where}: field 'elim_time' contains NaN (use inf for never)")
+    if ((a["n_objects"] < 1) | (a["n_objects"] > N)).any():
+        raise DataFileError(f"{where}: field 'n_objects' must lie in [1, {N}]")
+    if ((a["length"] < 2) | (a["length"] > T)).any():
+        raise DataFileError(f"{where}: field 'length' must lie in [2, {T}]")
+    if not np.array_equal(a["bond"], a["bond"].transpose(0, 2, 1)):
+        raise DataFileError(f"{where}: field 'bond' must be symmetric")
+    if not float(a["dt"]) > 0:
+        raise DataFileError(f"{where}: field 'dt' must be > 0")
+
+
+def to_trajectories(a: dict[str, np.ndarray], dtype: torch.dtype = torch.float32) -> Trajectories:
+    """Core view: ``q = (x, y, 0.1 θ)`` in canvas units (px / 600), ``qd`` their rates.
+
+    ``ctx`` (per trajectory): ``half_length``, ``radius`` (canvas units), ``ball``, ``dynamic``,
+    ``elim_time`` [S, N]; ``bond`` and ``bond_length`` (centre distance at frame 0) [S, N, N]; ``movable`` [S, N]; ``t0`` [S], the time of frame 0 (segments
+    shift it, so eliminations stay at their absolute times); ``traj_id`` [S].
+    """
+    S, T, N, _ = a["pos"].shape
+    valid = torch.arange(N)[None, :] < torch.as_tensor(a["n_objects"])[:, None]
+    t = lambda x: torch.as_tensor(np.asarray(x), dtype=dtype)  # noqa: E731
+    q = torch.cat([t(a["pos"]) / G.CANVAS, t(a["angle"])[..., None] * ANGLE_SCALE], -1)
+    qd = torch.cat([t(a["vel"]) / G.CANVAS, t(a["omega"])[..., None] * ANGLE_SCALE], -1)
+    dynamic = torch.as_tensor(a["dynamic"]) & valid
+    ctx = {"half_length": t(a["half_length"]) / G.CANVAS, "radius": t(a["radius"]) / G.CANVAS,
+           "ball": t(a["ball"]), "dynamic": dynamic.to(dtype), "movable": dynamic.to(dtype),
+           "elim_time": t(np.where(valid.numpy(), a["elim_time"], -np.inf)),  # padding: never present
+           "bond": torch.as_tensor(a["bond"]).long(), "t0": torch.zeros(S, dtype=dtype),
+           "bond_length": (q[:, 0, :, None, :2] - q[:, 0, None, :, :2]).norm(dim=-1),
+           "traj_id": torch.arange(S)}
+    return Trajectories(q, qd, torch.as_tensor(a["length"]).long(), valid, float(a["dt"]), ctx)
+
+
+def load_trajectories(path: str | os.PathLike, dtype: torch.dtype = torch.float32) -> Trajectories:
+    return to_trajectories(load(path), dtype)

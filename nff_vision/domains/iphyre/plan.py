@@ -1,0 +1,208 @@
+"""Interactive planning on I-PHYRE (§4.4, Table A5): the model as a mental simulator, refined after failures.
+
+Per game and trial, each of 5 rounds draws 500 random elimination sequences, rolls every one out with the
+model from the game's initial scene, and executes the best in the real simulator. The model predicts a
+success when every red ball's centre passes below the canvas within 15 s; candidates are ranked by the
+lowest ball's deepest point (so near-misses rank above clear failures). After a failed execution the
+*refined* variant fine-tunes on every play observed so far in that trial (the one trainer, ``core.fit``);
+the *fixed* variant keeps the trained model; *random* executes one of the same candidates at random.
+``p_i`` is the success rate of round ``i`` over the trials, and the cumulative success after round ``n`` is
+``1 - prod_{i <= n} (1 - p_i)``, as in the paper. One atomic JSON record per game: runs resume.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from ...config import from_dict, to_dict
+from ...core.data import Trajectories
+from ...core.train import TrainConfig, fit
+from ...io import write_json
+from . import games as G
+from .api import dynamic_loss
+from .data import stack, to_trajectories
+from .simulate import Episode, eliminable_centres, play, sample_actions
+
+VARIANTS = ("refined", "fixed", "random")
+
+
+@dataclasses.dataclass
+class PlanConfig:
+    """Paper protocol: 500 candidates, 5 rounds, 20 trials per game, the 30 cross games."""
+
+    candidates: int = 500
+    rounds: int = 5
+    trials: int = 20
+    seed: int = 0
+    games: str = "cross"  # "cross", "basic" or a comma-separated list of games
+    chunk_frames: int = 10  # rollouts advance this many frames at a time; decided candidates drop out
+    step_size: float = 0.0  # integration step of the planning rollouts, s; 0 = the model's own
+    refine_epochs: int = 30  # fine-tuning passes over the observed plays after each failure
+    refine_lr: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for k in ("candidates", "rounds", "trials", "chunk_frames", "refine_epochs"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"plan.{k} must be >= 1, got {getattr(self, k)}")
+
+    def game_list(self) -> tuple[str, ...]:
+        if self.games == "cross":
+            return G.cross_games()
+        if self.games == "basic":
+            return G.BASIC
+        return tuple(G.check_game(g) for g in self.games.split(","))
+
+
+def initial_scene(game: str) -> Trajectories:
+    """The game's initial scene (everything at rest) as a one-trajectory, one-frame ``Trajectories``."""
+    ep = play(game, np.zeros(len(eliminable_centres(game))), record=True)
+    ep = dataclasses.replace(ep, length=2)
+    return to_trajectories(stack([ep])).truncate(1)
+
+
+def candidate_batch(scene: Trajectories, game: str, actions: np.ndarray) -> Trajectories:
+    """``scene`` repeated for every candidate ``[K, E]``, each with its own elimination times."""
+    K = len(actions)
+    idx = torch.zeros(K, dtype=torch.long)
+    batch = scene.select(idx)
+    eli = torch.nonzero(batch.ctx["dynamic"].new_tensor(G.game_spec(game)["eli"]) > 0)[:, 0]
+    t = torch.as_tensor(actions, dtype=batch.q.dtype)
+    elim = batch.ctx["elim_time"].clone()
+    elim[:, eli] = torch.where(t > 0, t, torch.full_like(t, math.inf))
+    return Trajectories(batch.q, batch.qd, batch.length, batch.valid, batch.dt, {**batch.ctx, "elim_time": elim})
+
+
+REST_SPEED = 1e-3  # canvas units / s (0.6 px/s): a scene whose objects all move slower has come to rest
+
+
+@torch.no_grad()
+def score(model: torch.nn.Module, scene: Trajectories, game: str, actions: np.ndarray, chunk: int = 10,
+          frames: int = 150) -> np.ndarray:
+    """``[K]`` predicted depth of the shallowest ball's deepest point (canvas units; > 1: every ball out).
+
+    Candidates leave the batch once decided: every ball out, a diverged state, or everything at rest
+    with no elimination still to come (nothing will move again).
+    """
+    model.eval()
+    batch = candidate_batch(scene, game, actions)
+    balls = (batch.ctx["ball"] > 0.5)[0]
+    moving = (batch.ctx["dynamic"] > 0)[0]
+    elim = batch.ctx["elim_time"]
+    last_click = torch.where(torch.isfinite(elim), elim, torch.zeros_like(elim)).amax(1)  # [K]
+    best = torch.full((len(actions),), -math.inf)
+    deepest = torch.full((len(actions), int(balls.sum())), -math.inf)
+    q, qd, ctx = batch.q[:, 0], batch.qd[:, 0], dict(batch.ctx)
+    alive = torch.arange(len(actions))
+    for start in range(0, frames - 1, chunk):
+        n = min(chunk, frames - 1 - start)
+        times = torch.arange(n + 1, dtype=q.dtype) * batch.dt
+        ctx["t0"] = torch.full((len(alive),), start * batch.dt, dtype=q.dtype)
+        qs, qds = model.rollout(q, qd, ctx, times)
+        y = qs[..., 1][:, :, balls]  # [A, n + 1, balls]
+        deepest[alive] = torch.maximum(deepest[alive], torch.nan_to_num(y, nan=-math.inf).amax(1))
+        best[alive] = deepest[alive].amin(1)
+        q, qd = qs[:, -1], qds[:, -1]
+        now = (start + n) * batch.dt
+        at_rest = (qd[:, moving].abs().amax((1, 2)) < REST_SPEED) & (last_click[alive] < now)
+        keep = (best[alive] <= 1.0) & torch.isfinite(q).all(-1).all(-1) & ~at_rest
+        alive, q, qd = alive[keep], q[keep], qd[keep]
+        ctx = {k: v[keep] for k, v in ctx.items()}
+        if not len(alive):
+            break
+    return best.numpy()
+
+
+def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, seed: int) -> torch.nn.Module:
+    """Fine-tunes a copy of ``model`` on the observed plays with the one trainer."""
+    tuned = copy.deepcopy(model)
+    tc = TrainConfig(epochs=cfg.refine_epochs, segment=6, segment_stride=5, batch_size=150, lr=cfg.refine_lr,
+                     lr_min=cfg.refine_lr / 10, weight_decay=1e-5, autocast_bf16=True, grad_clip=1.0, seed=seed,
+                     checkpoint_every=cfg.refine_epochs)
+    traj = to_trajectories(stack(observed))
+    with tempfile.TemporaryDirectory() as tmp:
+        fit(tuned, traj, tc, tmp, resume=False, progress=False, loss_fn=dynamic_loss)
+    return tuned.eval()
+
+
+def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig) -> dict[str, Any]:
+    """Every trial of one game; returns per-variant success per round ``[trials, rounds]`` and the actions."""
+    scene = initial_scene(game)
+    E = len(eliminable_centres(game))
+    gi = G.all_games().index(game)
+    success = {v: np.zeros((cfg.trials, cfg.rounds), bool) for v in VARIANTS}
+    executed: dict[str, list] = {v: [] for v in VARIANTS}
+    for trial in range(cfg.trials):
+        rng = np.random.default_rng([cfg.seed, gi, trial])
+        tuned, observed = model, []
+        for r in range(cfg.rounds):
+            cands = np.stack([sample_actions(E, rng) for _ in range(cfg.candidates)])
+            fixed_scores = score(model, scene, game, cands, cfg.chunk_frames)
+            picks = {"fixed": cands[int(np.argmax(fixed_scores))], "random": cands[int(rng.integers(len(cands)))]}
+            picks["refined"] = picks["fixed"] if tuned is model else \
+                cands[int(np.argmax(score(tuned, scene, game, cands, cfg.chunk_frames)))]
+            for v, a in picks.items():
+                ep = play(game, a)
+                success[v][trial, r] = ep.success
+                executed[v].append(a.tolist())
+                if v == "refined" and not ep.success:
+                    observed.append(ep)
+                    tuned = refine(model, observed, cfg, seed=cfg.seed + 1000 * trial + r)
+    return {"game": game, "config": to_dict(cfg), **{f"success_{v}": success[v].tolist() for v in VARIANTS},
+            "actions": executed}
+
+
+def cumulative(success: np.ndarray) -> list[float]:
+    """``1 - prod_{i<=n} (1 - p_i)`` per round from ``[..., trials, rounds]`` successes (``p_i`` over trials)."""
+    p = success.mean(-2)
+    return (1 - np.cumprod(1 - p, axis=-1)).tolist()
+
+
+def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, progress: bool = True,
+        shard: tuple[int, int] = (0, 1)) -> dict[str, Any]:
+    """Plans every game of ``cfg`` (one record ``<out>/<game>.json`` each; finished games are skipped).
+
+    ``shard = (i, n)`` plans only every n-th game from the i-th; the summary covers every record present.
+    """
+    i, n = shard
+    if not 0 <= i < n:
+        raise ValueError(f"shard must be i/n with 0 <= i < n, got {i}/{n}")
+    from ...core.checkpoint import load_model
+
+    model = load_model(ckpt)
+    if cfg.step_size:
+        model.integrator = dataclasses.replace(model.integrator, step_size=cfg.step_size)
+    out_dir = Path(out_dir)
+    for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):
+        path = out_dir / f"{game}.json"
+        if path.exists():
+            rec = json.loads(path.read_text())
+            if from_dict(PlanConfig, rec["config"]) != cfg:
+                raise ValueError(f"{path} was planned with another config ({rec['config']}); use a new --out")
+            continue
+        write_json(path, plan_game(model, game, cfg))
+    return summary(out_dir, cfg)
+
+
+def summary(out_dir: str | os.PathLike, cfg: PlanConfig) -> dict[str, Any]:
+    """Cumulative success per round (mean ± SEM over games; SEM None for one game) of every variant."""
+    recs = [json.loads((Path(out_dir) / f"{g}.json").read_text()) for g in cfg.game_list()
+            if (Path(out_dir) / f"{g}.json").exists()]
+    out: dict[str, Any] = {"games": len(recs), "trials": cfg.trials, "candidates": cfg.candidates}
+    for v in VARIANTS:
+        per_game = np.array([cumulative(np.array(r[f"success_{v}"])) for r in recs])  # [games, rounds]
+        if not len(per_game):
+            continue
+        sem = per_game.std(0, ddof=1) / math.sqrt(len(per_game)) if len(per_game) > 1 else [None] * cfg.rounds
+        out[v] = {f"round{i + 1}": float(m) for i, m in enumerate(per_game.mean(0))}
+        out[v].update({f"round{i + 1}_sem": None if s is None else float(s) for i, s in enumerate(sem)})
+    return out

@@ -1,0 +1,77 @@
+"""I-PHYRE speed, measured in one run: training segments/s of the shipped config, the same step with every
+object pair through the DeepONet (the official implementation evaluates all pairs and gates the force by
+contact afterwards; here: a contact margin wider than the canvas), and planning rollouts per second.
+
+    .venv/bin/python scripts/bench_iphyre.py [--data data/generated/iphyre] [--json out/bench_iphyre.json]
+
+Extrapolates the paper's 3000 epochs (100 plays, every frame transition once per epoch) from the measured
+rate. Ratios compare runs made here, now.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from nff_vision.core import create_model, segments
+from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.domains.iphyre import plan as P
+from nff_vision.domains.iphyre.api import dynamic_loss, load_experiment
+from nff_vision.domains.iphyre.data import load_trajectories
+from nff_vision.domains.iphyre.simulate import eliminable_centres
+from nff_vision.io import write_json
+
+
+def step_time(model, batch, cfg, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats + 1):  # the first call warms up
+        t0 = time.perf_counter()
+        loss = dynamic_loss(model, batch, cfg)
+        loss.backward()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default="data/generated/iphyre")
+    ap.add_argument("--config", default="models/iphyre/config.json")
+    ap.add_argument("--ckpt", default="models/iphyre/nff.pt", help="weights to time (contacts depend on them)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--game", default="noisy_hinder")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    exp = load_experiment(a.config)
+    tr = load_trajectories(f"{a.data}/train.npz")
+    segs = segments(tr, exp.train.segment, exp.train.segment_stride)
+    idx = torch.randperm(len(segs), generator=torch.Generator().manual_seed(0))[:exp.train.batch_size]
+    batch = segs.select(idx).compact()
+    torch.manual_seed(0)
+    ours = create_model(exp.model, exp.model_config)
+    if a.ckpt and Path(a.ckpt).exists():
+        ours.load_state_dict(read_checkpoint(a.ckpt)["state_dict"])
+    dense = create_model(exp.model, {**exp.model_config, "contact_margin": 10.0})
+    dense.load_state_dict(ours.state_dict())
+    t_ours = step_time(ours, batch, exp.train, a.repeats)
+    t_dense = step_time(dense, batch, exp.train, a.repeats)
+    per_epoch = t_ours * len(segs) / len(batch)
+    res = {"segments_per_epoch": len(segs), "batch": len(batch), "train_step_s": t_ours,
+           "train_segments_per_s": len(batch) / t_ours, "all_pairs_step_s": t_dense,
+           "speedup_vs_all_pairs": t_dense / t_ours, "epoch_s": per_epoch, "paper_3000_epochs_h": 3000 * per_epoch / 3600}
+    scene = P.initial_scene(a.game)
+    rng = np.random.default_rng(0)
+    cands = np.stack([P.sample_actions(len(eliminable_centres(a.game)), rng) for _ in range(500)])
+    t0 = time.perf_counter()
+    P.score(ours, scene, a.game, cands)
+    res["plan_500_candidates_s"] = time.perf_counter() - t0
+    for k, v in res.items():
+        print(f"{k:<28} {v:.4g}" if isinstance(v, float) else f"{k:<28} {v}")
+    if a.json:
+        write_json(a.json, res)
+
+
+if __name__ == "__main__":
+    main()

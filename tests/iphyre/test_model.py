@@ -1,0 +1,77 @@
+"""The I-PHYRE force model: capsule geometry, eliminations, bonds, static objects, the force probes."""
+import math
+
+import numpy as np
+import torch
+
+from nff_vision.core.registry import create_model
+from nff_vision.domains.iphyre import forces
+from nff_vision.domains.iphyre.model import segment_contact
+
+
+def seg(*xy):
+    return torch.tensor([xy], dtype=torch.float32)
+
+
+def test_segment_distance_parallel_endpoint_and_crossing():
+    # parallel bars 3 apart
+    p1, p2, cross = segment_contact(seg(0, 0), seg(4, 0), seg(1, 3), seg(5, 3))
+    assert torch.isclose((p1 - p2).norm(), torch.tensor(3.0)) and not cross.item()
+    # endpoint of one to the interior of the other
+    p1, p2, cross = segment_contact(seg(2, 1), seg(2, 5), seg(0, 0), seg(4, 0))
+    assert torch.allclose(p1, seg(2, 1)) and torch.allclose(p2, seg(2, 0))
+    # crossing segments meet at one point, distance 0
+    p1, p2, cross = segment_contact(seg(0, -1), seg(0, 1), seg(-1, 0), seg(1, 0))
+    assert cross.item() and torch.allclose(p1, p2) and torch.allclose(p1, seg(0, 0), atol=1e-6)
+    # a ball (point segment) against a bar
+    p1, p2, _ = segment_contact(seg(7, 2), seg(7, 2), seg(0, 0), seg(4, 0))
+    assert torch.isclose((p1 - p2).norm(), torch.tensor(math.hypot(3, 2)))
+
+
+def test_brute_force_agrees_with_segment_contact():
+    g = torch.Generator().manual_seed(0)
+    a1, b1, a2, b2 = (torch.rand(200, 2, generator=g) for _ in range(4))
+    p1, p2, _ = segment_contact(a1, b1, a2, b2)
+    s = torch.linspace(0, 1, 401)
+    x1 = a1[:, None] + s[None, :, None] * (b1 - a1)[:, None]  # [P, S, 2]
+    x2 = a2[:, None] + s[None, :, None] * (b2 - a2)[:, None]
+    brute = (x1[:, :, None] - x2[:, None]).norm(dim=-1).flatten(1).min(1).values
+    assert ((p1 - p2).norm(dim=-1) - brute).abs().max() < 3e-3
+
+
+def model():
+    torch.manual_seed(0)
+    return create_model("iphyre_nff", {"hidden": 32, "integrator": {"method": "euler", "step_size": 0.01, "tol": 1e-5}})
+
+
+def test_eliminated_block_stops_acting_at_its_time():
+    m = model()
+    q, qd, ctx = forces.scene(torch.tensor([[300.0, 270.0]]), torch.zeros(1), torch.zeros(1, 2))
+    with torch.no_grad():
+        before = m.force(q, qd, {**ctx, "elim_time": torch.tensor([[1.0, math.inf]]), "t": torch.tensor(0.5)})
+        after = m.force(q, qd, {**ctx, "elim_time": torch.tensor([[1.0, math.inf]]), "t": torch.tensor(1.5)})
+    g = m.force.gravity.item()
+    assert torch.allclose(after[0, 1], torch.tensor([0.0, g, 0.0]))  # only gravity once the block is gone
+    assert not torch.allclose(before[0, 1], after[0, 1])
+
+
+def test_static_objects_never_move_and_balls_fall_freely_far_from_everything():
+    m = model()
+    q, qd, ctx = forces.scene(torch.tensor([[300.0, 100.0]]), torch.zeros(1), torch.zeros(1, 2))
+    ctx = {k: v for k, v in ctx.items() if k not in ("t", "mass")}
+    times = torch.arange(11) * 0.1
+    with torch.no_grad():
+        qs, _ = m.rollout(q, qd, ctx, times)
+    assert torch.equal(qs[0, :, 0], q[0, 0].expand(11, 3))
+    g = m.force.gravity.item()
+    np.testing.assert_allclose(qs[0, -1, 1, 1] - q[0, 1, 1], 0.5 * g * 1.0, rtol=0.02)  # Euler, 100 steps
+
+
+def test_force_probes_run_on_an_untrained_model(tmp_path):
+    res = forces.responses(model(), n=11)
+    assert {"support", "angle", "impact", "spring"} <= set(res)
+    assert all(np.isfinite(res[k]["fy"]).all() for k in ("support", "angle", "impact", "spring"))
+    far = np.array(res["support"]["fy"])[-1]  # 20 px above contact: beyond the margin, no force
+    assert abs(far) < 1e-6
+    forces.plot(res, str(tmp_path / "f.png"))
+    assert (tmp_path / "f.png").stat().st_size > 1000

@@ -1,0 +1,84 @@
+"""Learning on real I-PHYRE plays: a short training beats the constant-velocity baseline on held-out plays
+of the same game, refinement on an observed failure lowers the error on it, and the planner's loop runs."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from nff_vision.core.registry import create_model
+from nff_vision.domains.iphyre import plan as P
+from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, metrics, rollout, train
+from nff_vision.domains.iphyre.data import save, stack, to_trajectories
+from nff_vision.domains.iphyre.simulate import play, sample_actions
+from nff_vision.core.train import TrainConfig
+
+SMALL = {"hidden": 64, "integrator": {"method": "euler", "step_size": 0.02, "tol": 1e-5}}
+
+
+@pytest.fixture(scope="module")
+def support_data(tmp_path_factory):
+    """Real plays of ``support``: 12 to train on, 4 held out (both blocks removed at random times)."""
+    rng = np.random.default_rng(3)
+    eps = [play("support", np.round(rng.uniform(0.2, 3.0, 2), 1)) for _ in range(16)]
+    d = tmp_path_factory.mktemp("iphyre_support")
+    save(d / "train.npz", stack(eps[:12]))
+    save(d / "within.npz", stack(eps[12:]))
+    return d
+
+
+@pytest.fixture(scope="module")
+def trained(support_data, tmp_path_factory):
+    exp = ExperimentConfig(model_config=SMALL, train=TrainConfig(
+        epochs=120, segment=6, segment_stride=5, batch_size=64, lr=3e-3, lr_min=1e-4, weight_decay=0.0,
+        autocast_bf16=False, grad_clip=1.0, checkpoint_every=120, seed=0))
+    return train(support_data, tmp_path_factory.mktemp("iphyre_run"), exp, progress=False)
+
+
+def test_short_training_beats_constant_velocity_on_held_out_plays(trained, support_data):
+    res = evaluate(trained, support_data, splits=("within",))
+    assert res["within"]["rmse"] < 0.5 * res["within_static"]["rmse"], res
+    assert res["within"]["fpe"] < res["within_static"]["fpe"]
+
+
+def test_refining_on_an_observed_failure_lowers_its_error(trained):
+    from nff_vision.core.checkpoint import load_model
+
+    model = load_model(trained)
+    ep = play("hinder", [0.0, 0.0, 2.0])  # another game: the model has never seen it
+    traj = to_trajectories(stack([ep]))
+    before = metrics(rollout(model, traj), traj)["rmse"]
+    cfg = P.PlanConfig(refine_epochs=40, refine_lr=1e-3)
+    tuned = P.refine(model, [ep], cfg, seed=0)
+    after = metrics(rollout(tuned, traj), traj)["rmse"]
+    assert after < 0.7 * before, (before, after)
+
+
+def test_cumulative_success_is_one_minus_product_of_failures():
+    s = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]], bool)  # 4 trials, 3 rounds
+    np.testing.assert_allclose(P.cumulative(s), [0.25, 1 - 0.75 * 0.75, 1 - 0.75 ** 3])
+
+
+def test_plan_records_resume_and_refuse_another_config(trained, tmp_path):
+    cfg = P.PlanConfig(candidates=16, rounds=2, trials=2, games="support", refine_epochs=2)
+    res = P.run(trained, tmp_path, cfg, progress=False)
+    rec = json.loads((tmp_path / "support.json").read_text())
+    assert np.array(rec["success_refined"]).shape == (2, 2)
+    assert res["games"] == 1 and 0.0 <= res["refined"]["round2"] <= 1.0
+    # every executed sequence was judged by the real simulator
+    for a, ok in zip(rec["actions"]["fixed"], np.array(rec["success_fixed"]).reshape(-1)):
+        assert play("support", a).success == ok
+    stamp = (tmp_path / "support.json").stat().st_mtime_ns
+    assert P.run(trained, tmp_path, cfg, progress=False) == res  # resumed: nothing replanned
+    assert (tmp_path / "support.json").stat().st_mtime_ns == stamp
+    with pytest.raises(ValueError, match="another config"):
+        P.run(trained, tmp_path, P.PlanConfig(candidates=8, rounds=2, trials=2, games="support"), progress=False)
+
+
+def test_scoring_ranks_by_predicted_ball_depth():
+    torch.manual_seed(0)
+    m = create_model("iphyre_nff", SMALL)
+    scene = P.initial_scene("support")
+    acts = np.array([[0.0, 0.0], [0.1, 0.1]])  # nothing removed vs both blocks removed at once
+    s = P.score(m, scene, "support", acts, chunk=10)
+    assert s.shape == (2,) and s[1] > 1.0  # with no support the ball falls out of the canvas
