@@ -42,7 +42,8 @@ def eval_table(ev: dict) -> str:
         paper = f"{p['rmse']} / {p['fpe']} / {p['pce']} / {p['r']}"
         for name, key in (("NFF (ours)", split), ("constant velocity", f"{split}_static")):
             r = ev[key]
-            rows.append(f"| {split} ({r['n']} plays) | {name} | {fmt(r, 'rmse')} | {fmt(r, 'fpe')} | {fmt(r, 'pce')} | "
+            gone = f", {ev[split]['diverged']} diverged left out" if ev[split].get("diverged") else ""
+            rows.append(f"| {split} ({r['n']} plays{gone}) | {name} | {fmt(r, 'rmse')} | {fmt(r, 'fpe')} | {fmt(r, 'pce')} | "
                         f"{fmt(r, 'r')} | {fmt(r, 'angle_rmse')} | {paper if key == split else ''} |")
     return "\n".join(rows)
 
@@ -78,7 +79,8 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p) -> str:
              "### Force responses (Fig. A1)", "",
              f"`nff iphyre forces --ckpt {args.ckpt} --out out/results/iphyre/forces.png`: the ball's acceleration from "
              "the block (canvas units / s², y down; gravity alone is {:.3f}): at contact {:.3f}, 20 px apart {:.3f}; "
-             "impact force per unit downward speed {:.3f}; spring force per unit sideways displacement {:.3f}.".format(
+             "slope of the impact force against downward speed {:.3g} per px/s; of the spring force against sideways "
+             "displacement {:.3g} per px (pymunk's spring: stiffness 1 px/s² per px = -0.0017 per px here).".format(
                  forces["gravity"], *(forces["summary"][k] for k in ("support_at_contact", "support_far", "impact_slope",
                                                                        "spring_slope"))), ""]
     bench_path = Path(args.out) / "bench.json"
@@ -98,6 +100,7 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p) -> str:
                   + (f" --step-size {plan_cfg['step_size']}" if plan_cfg["step_size"] else "")
                   + f" --out {args.plan}` (two shards, `--shard 0/2` and `1/2`): cumulative success "
                   f"1 − Π(1 − p_i), mean ± SEM over {plan['games']} cross games, {plan['trials']} trial(s) each"
+                  + (f" (not planned: {', '.join(plan['missing'])})" if plan["missing"] else "")
                   + (f"; peak memory {rss_p:.2f} GiB per shard" if rss_p else "") + ".", "", plan_table(plan), ""]
     return "\n".join(lines)
 
@@ -119,7 +122,8 @@ def card(ev, args, ck, rss_t) -> str:
         + (f", peak memory {rss_t:.2f} GiB" if rss_t else "") + ".",
         f"- **Metrics** (`python scripts/iphyre_results.py`): within RMSE {fmt(w, 'rmse')}, cross RMSE {fmt(c, 'rmse')} "
         "(paper 0.048 / 0.131); constant velocity "
-        f"{fmt(ev['within_static'], 'rmse')} / {fmt(ev['cross_static'], 'rmse')}.",
+        f"{fmt(ev['within_static'], 'rmse')} / {fmt(ev['cross_static'], 'rmse')}; {c.get('diverged', 0)} cross plays diverged "
+        "and are left out of both (see docs/RESULTS.md).",
         "- **Limits**: trained for a fraction of the paper's 3000 epochs; long rollouts (up to 15 s) accumulate contact "
         "errors. See docs/RESULTS.md.", ""])
 
@@ -153,6 +157,7 @@ def main() -> None:
     if recs:
         plan_cfg = json.loads(recs[0].read_text())["config"]
         plan = summary(args.plan, PlanConfig(**plan_cfg))
+        plan["missing"] = [g for g in PlanConfig(**plan_cfg).game_list() if not (Path(args.plan) / f"{g}.json").exists()]
         write_json(out / "plan.json", plan)
     block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log))
     replace_section(args.results, "iphyre", block)

@@ -16,7 +16,7 @@ from ...core.experiment import Experiment, read_experiment
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit, segment_loss
-from .data import ANGLE_SCALE, load_trajectories
+from .data import ANGLE_SCALE, load, load_trajectories
 
 
 def iphyre_train_config() -> TrainConfig:
@@ -99,7 +99,11 @@ def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
 def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
              splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True) -> dict[str, dict[str, Any]]:
     """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
-    times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest)."""
+    times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest).
+
+    Plays whose rollout diverged (NaN or inf) are counted and named (``diverged``, ``diverged_plays``) and
+    left out of both rows, so that the two rows cover the same plays.
+    """
     from ...core.checkpoint import load_model
 
     model = load_model(ckpt) if not isinstance(ckpt, torch.nn.Module) else ckpt
@@ -111,10 +115,14 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         traj = load_trajectories(path)
         t0 = time.perf_counter()
         pred = rollout(model, traj)
-        if not torch.isfinite(pred).all():
-            raise FloatingPointError(f"{path}: the model's rollout of {int((~torch.isfinite(pred)).any(-1).any(-1).any(-1).sum())} "
-                                     "trajectories contains NaN or inf")
-        out[split] = {**metrics(pred, traj), "rollout_s": time.perf_counter() - t0}
+        wall = time.perf_counter() - t0
+        finite = torch.isfinite(pred).flatten(1).all(1)
+        if not finite.any():
+            raise FloatingPointError(f"{path}: every rollout of the model contains NaN or inf")
+        diverged = [f"{g}#{i}" for i, g in enumerate(load(path)["game"]) if not finite[i]]
+        if diverged:  # reported, and both rows below cover the same finite plays
+            pred, traj = pred[finite], traj.select(finite)
+        out[split] = {**metrics(pred, traj), "rollout_s": wall, "diverged": len(diverged), "diverged_plays": diverged}
         if baseline:
             still = traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
             out[f"{split}_static"] = metrics(still, traj)
