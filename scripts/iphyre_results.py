@@ -16,8 +16,6 @@ import json
 import sys
 from pathlib import Path
 
-import torch
-
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.io import write_json
 from nff_vision.report import machine, peak_rss_gib, replace_section

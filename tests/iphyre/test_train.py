@@ -10,7 +10,7 @@ from nff_vision.core.registry import create_model
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, metrics, rollout, train
 from nff_vision.domains.iphyre.data import save, stack, to_trajectories
-from nff_vision.domains.iphyre.simulate import play, sample_actions
+from nff_vision.domains.iphyre.simulate import play
 from nff_vision.core.train import TrainConfig
 
 SMALL = {"hidden": 64, "integrator": {"method": "euler", "step_size": 0.02, "tol": 1e-5}}

@@ -33,6 +33,8 @@ from ...core.registry import register_model
 from .data import ANGLE_SCALE
 from .simulate import JOINT, SPRING
 
+assert (JOINT, SPRING) == (1, 2), "pair kinds are 0 contact, 1 joint, 2 spring (one-hot below)"
+
 PAIR_FEATURES = 19
 QUERY_FEATURES = 4  # ball, half-length, radius, dynamic
 BRANCH_FEATURES = 7  # ball, half-length, radius, dynamic, vx, vy, ω

@@ -10,6 +10,8 @@ from .data import ANGLE_SCALE
 
 def draw_capsules(ax, q: np.ndarray, half: np.ndarray, radius: np.ndarray, colors, alpha: float = 1.0) -> None:
     """Capsules at poses ``q`` ``[N, 3]`` (canvas units, 0.1 θ) on a px axis."""
+    from matplotlib.patches import Circle
+
     for (x, y, a), h, r, c in zip(q, half, radius, colors):
         th = a / ANGLE_SCALE
         dx, dy = np.cos(th) * h * G.CANVAS, np.sin(th) * h * G.CANVAS
@@ -18,7 +20,7 @@ def draw_capsules(ax, q: np.ndarray, half: np.ndarray, radius: np.ndarray, color
             ax.plot([cx - dx, cx + dx], [cy - dy, cy + dy], color=c, lw=2 * r * G.CANVAS * 0.36,
                     solid_capstyle="round", alpha=alpha)
         else:
-            ax.add_patch(__import__("matplotlib").patches.Circle((cx, cy), r * G.CANVAS, color=c, alpha=alpha))
+            ax.add_patch(Circle((cx, cy), r * G.CANVAS, color=c, alpha=alpha))
 
 
 def plot_plays(traj, pred: torch.Tensor, titles: list[str], path: str) -> None:
