@@ -16,7 +16,7 @@ from ...core.experiment import Experiment, read_experiment
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit, segment_loss
-from .data import ANGLE_SCALE, load, load_trajectories
+from .data import ANGLE_SCALE, load, load_trajectories, to_trajectories
 
 
 def iphyre_train_config() -> TrainConfig:
@@ -112,14 +112,15 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         path = Path(data_dir) / f"{split}.npz"
         if not path.exists():
             continue
-        traj = load_trajectories(path)
+        arrays = load(path)
+        traj = to_trajectories(arrays)
         t0 = time.perf_counter()
         pred = rollout(model, traj)
         wall = time.perf_counter() - t0
         finite = torch.isfinite(pred).flatten(1).all(1)
         if not finite.any():
             raise FloatingPointError(f"{path}: every rollout of the model contains NaN or inf")
-        diverged = [f"{g}#{i}" for i, g in enumerate(load(path)["game"]) if not finite[i]]
+        diverged = [f"{g}#{i}" for i, g in enumerate(arrays["game"]) if not finite[i]]
         if diverged:  # reported, and both rows below cover the same finite plays
             pred, traj = pred[finite], traj.select(finite)
         out[split] = {**metrics(pred, traj), "rollout_s": wall, "diverged": len(diverged), "diverged_plays": diverged}
