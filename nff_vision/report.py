@@ -42,6 +42,6 @@ def replace_section(path: str | os.PathLike, name: str, block: str) -> None:
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     if begin not in text or end not in text:
         raise ValueError(f"{path} has no {begin} ... {end} markers")
-    new = re.sub(f"({re.escape(begin)}\n).*?(\n{re.escape(end)})", lambda m: m[1] + block + m[2], text, flags=re.S)
+    new = re.sub(f"{re.escape(begin)}.*?{re.escape(end)}", lambda m: f"{begin}\n{block}\n{end}", text, count=1, flags=re.S)
     with atomic_path(path) as tmp:
         tmp.write_text(new)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import iphyre, nbody, phyre
+from . import bench, iphyre, nbody, phyre
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -13,6 +13,7 @@ def build_parser() -> argparse.ArgumentParser:
     nbody.add_parser(sub)
     iphyre.add_parser(sub)
     phyre.add_parser(sub)
+    bench.add_parser(sub)
     return p
 
 

@@ -1,9 +1,17 @@
-"""Second-order dynamics of eqs. (2)-(4): dq/dt = qd, dqd/dt = F(q, qd) / m, integrated by ``integrate``.
+"""Simulators: a model that rolls states ``(q, qd)`` forward from a first frame.
 
-A domain plugs in through a *force model*: an ``nn.Module`` with
-``forward(q [B, N, D], qd [B, N, D], ctx) -> F [B, N, D]`` (generalised force: force, and torque where a
-domain rotates). ``LearnedSimulator`` divides by the mass (explicit from ``ctx['mass']`` when the domain
-knows it, learned otherwise), freezes objects that must not move (``ctx['movable']``), and rolls out.
+Every model the trainer, the metrics and the planners see is a ``Simulator``:
+``rollout(q0, qd0, ctx, times) -> (q, qd)`` of shape ``[B, T, N, D]``. Two kinds exist:
+
+- ``LearnedSimulator`` (NFF and the other ODE models): second-order dynamics of eqs. (2)-(4),
+  dq/dt = qd, dqd/dt = F(q, qd) / m, integrated by ``integrate``. A domain plugs in through a *force
+  model*: an ``nn.Module`` with ``forward(q [B, N, D], qd [B, N, D], ctx) -> F [B, N, D]`` (generalised
+  force: force, and torque where a domain rotates). The simulator divides by the mass (explicit from
+  ``ctx['mass']``, learned, or none for models that predict accelerations), freezes objects that must not
+  move (``ctx['movable']``), and integrates forward or backward in time.
+- ``DiscreteSimulator`` (Interaction Network, GCN, EGNN, SlotFormer: the paper's "w/o ODE" models): a
+  learned map from the state at one frame to the state a fixed step later, applied autoregressively. It
+  has no time-reversed form.
 """
 from __future__ import annotations
 
@@ -14,21 +22,36 @@ from .data import Trajectories
 from .integrate import IntegratorConfig, odeint
 
 
-class LearnedSimulator(nn.Module):
+class Simulator(nn.Module):
+    """Base of every dynamics model: ``rollout`` from a state, and ``simulate`` from a trajectory's frame."""
+
+    def rollout(self, q0: torch.Tensor, qd0: torch.Tensor, ctx: dict[str, torch.Tensor],
+                times: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def simulate(self, traj: Trajectories, frames: int | None = None, start: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rolls out every trajectory of ``traj`` from its true state at frame ``start`` for ``frames`` frames."""
+        frames = traj.n_frames - start if frames is None else frames
+        times = traj.times(frames) + start * traj.dt
+        return self.rollout(traj.q[:, start], traj.qd[:, start], traj.ctx, times)
+
+
+class LearnedSimulator(Simulator):
     """A force model + an integrator = a differentiable simulator.
 
     Args:
         force: the domain's force model.
         dims: generalised coordinates per object (D).
         integrator: how to integrate (method, step, tolerance).
-        mass: ``"explicit"`` (divide by ``ctx['mass']`` ``[B, N]`` or ``[B, N, D]``) or ``"learned"``
-            (one learned positive inverse mass per coordinate, shared by all objects).
+        mass: ``"explicit"`` (divide by ``ctx['mass']`` ``[B, N]`` or ``[B, N, D]``), ``"learned"``
+            (one learned positive inverse mass per coordinate, shared by all objects) or ``"none"`` (the
+            force model returns accelerations, as the baselines SEGNO and GraphODE do).
     """
 
     def __init__(self, force: nn.Module, dims: int, integrator: IntegratorConfig, mass: str = "explicit"):
         super().__init__()
-        if mass not in ("explicit", "learned"):
-            raise ValueError(f"mass must be 'explicit' or 'learned', got {mass!r}")
+        if mass not in ("explicit", "learned", "none"):
+            raise ValueError(f"mass must be 'explicit', 'learned' or 'none', got {mass!r}")
         self.force, self.dims, self.integrator, self.mass = force, dims, integrator, mass
         if mass == "learned":
             self.log_inv_mass = nn.Parameter(torch.zeros(dims))
@@ -47,8 +70,10 @@ class LearnedSimulator(nn.Module):
         if self.mass == "explicit":
             m = ctx["mass"]
             a = f / (m[..., None] if m.dim() == q.dim() - 1 else m)
-        else:
+        elif self.mass == "learned":
             a = f * self.log_inv_mass.exp()
+        else:
+            a = f
         if "movable" in ctx:
             a = a * ctx["movable"][..., None]
         return a
@@ -72,8 +97,50 @@ class LearnedSimulator(nn.Module):
         (q, qd), self.last_nfe = odeint(field, (q0, qd0), times, cfg.method, cfg.step_size, cfg.tol)
         return q.transpose(0, 1), qd.transpose(0, 1)  # [B, T, N, D]
 
-    def simulate(self, traj: Trajectories, frames: int | None = None, start: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-        """Rolls out every trajectory of ``traj`` from its true state at frame ``start`` for ``frames`` frames."""
-        frames = traj.n_frames - start if frames is None else frames
-        times = traj.times(frames) + start * traj.dt
-        return self.rollout(traj.q[:, start], traj.qd[:, start], traj.ctx, times)
+
+class DiscreteSimulator(Simulator):
+    """A learned state transition applied ``substeps`` times per output interval (no ODE).
+
+    Args:
+        transition: ``nn.Module`` with ``forward(q, qd, ctx, h) -> (q_next, qd_next)`` ``[B, N, D]``, the state
+            ``h`` later (``h`` a float, the substep).
+        dims: generalised coordinates per object (D).
+        substeps: transitions per output interval (the paper's "w/o ODE" model steps at 5e-3, i.e. 20 per
+            N-body frame; 1 = one transition per frame).
+    """
+
+    def __init__(self, transition: nn.Module, dims: int, substeps: int = 1):
+        super().__init__()
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.transition, self.dims, self.substeps = transition, dims, substeps
+        self.last_nfe = 0
+
+    def rollout(self, q0: torch.Tensor, qd0: torch.Tensor, ctx: dict[str, torch.Tensor],
+                times: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Steps from ``(q0, qd0)`` ``[B, N, D]`` through increasing, evenly spaced ``times`` ``[T]``.
+
+        Returns ``q, qd`` of shape ``[B, T, N, D]``.
+        """
+        if q0.shape[-1] != self.dims or q0.shape != qd0.shape:
+            raise ValueError(f"expected q0, qd0 of shape [B, N, {self.dims}], got {tuple(q0.shape)}, {tuple(qd0.shape)}")
+        diffs = times[1:] - times[:-1]
+        if len(diffs) and not bool((diffs > 0).all()):
+            raise ValueError("a discrete transition model only steps forward in time (times must increase); "
+                             "plan it by gradient optimisation, not backward integration")
+        if len(diffs) and float(diffs.max() - diffs.min()) > 1e-3 * float(diffs.abs().max()):
+            raise ValueError("a discrete transition model needs evenly spaced output times")
+        movable = ctx["movable"][..., None] if "movable" in ctx else None
+        q = q0
+        qd = qd0 if movable is None else qd0 * movable
+        qs, qds = [q], [qd]
+        h = float(diffs[0]) / self.substeps if len(diffs) else 0.0
+        for _ in range(len(diffs) * self.substeps):
+            q1, qd1 = self.transition(q, qd, ctx, h)
+            if movable is not None:  # objects that must not move keep their state
+                q1, qd1 = torch.where(movable > 0, q1, q), torch.where(movable > 0, qd1, qd)
+            q, qd = q1.float(), qd1.float()
+            qs.append(q)
+            qds.append(qd)
+        self.last_nfe = len(diffs) * self.substeps
+        return torch.stack(qs[::self.substeps], 1), torch.stack(qds[::self.substeps], 1)  # [B, T, N, D]

@@ -116,3 +116,22 @@ class DeepONetField(nn.Module):
         f = self.out(prod.to(self.out.weight.dtype)).float()  # [P, out_dim] force of s on q
         f = 0.5 * (f - f[index[b, s, q]])  # F_qs = -F_sq
         return f.new_zeros(B * N, f.shape[-1]).index_add_(0, b * N + q, f).view(B, N, -1)
+
+
+class PairMLPField(nn.Module):
+    """The paper's "w/o NOL" ablation: one MLP over [source features, pair features] per pair, summed.
+
+    Same interface and inputs as ``DeepONetField.forward``; only the operator structure (branch x trunk
+    product) is gone.
+    """
+
+    def __init__(self, branch_in: int, trunk_in: int, out_dim: int, hidden: int = 256, layers: int = 3):
+        super().__init__()
+        self.net = mlp(branch_in + trunk_in, hidden, out_dim, layers)
+
+    def forward(self, source: torch.Tensor, pair: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``[B, N, out_dim]`` summed force; see ``DeepONetField.forward`` for the arguments."""
+        b, q, s = gather_pairs(mask)
+        f = self.net(torch.cat([source[b, s], pair[b, q, s]], -1)).float()  # [P, out_dim]
+        B, N = mask.shape[:2]
+        return f.new_zeros(B * N, f.shape[-1]).index_add_(0, b * N + q, f).view(B, N, -1)

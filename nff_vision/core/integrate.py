@@ -3,7 +3,8 @@
 ``odeint(func, y0, t, method=...)`` integrates ``dy/dt = func(t, y)`` where ``y`` is a tuple of tensors and
 returns every state at the output times ``t`` (``[T]``, increasing for forward or decreasing for
 time-reversed integration; the same code path serves both). Fixed-grid methods take ``step_size`` and
-split every output interval into ``ceil(|dt| / step_size)`` equal substeps; ``adaptive`` uses torchdiffeq's
+split every output interval into ``ceil(|dt| / step_size)`` equal substeps (up to a relative rounding of
+1e-4, so that float32 frame times 0.1 apart get exactly one step of 0.1, not sometimes two); ``adaptive`` uses torchdiffeq's
 dopri5 with ``rtol = atol = tol``. ``verlet`` (velocity Verlet, order 2, one evaluation per step) is for
 states ``(x, dx/dt)`` of a second-order system; it is symplectic when the acceleration depends on x only.
 """
@@ -136,7 +137,8 @@ def odeint(
     y, accel = y0, None
     for k in range(t.numel() - 1):
         span = float(t[k + 1] - t[k])
-        n = max(1, math.ceil(abs(span) / step_size - 1e-9))
+        ratio = abs(span) / step_size
+        n = max(1, math.ceil(ratio * (1 - 1e-4)))  # float32 times: 0.1 - 0.0 may read 0.10000002
         h = t.new_tensor(span / n)
         tk = t[k]
         for i in range(n):

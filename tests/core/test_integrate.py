@@ -61,6 +61,14 @@ def test_substeps_hit_output_times_exactly():
     assert nfe == 4 + 5 + 15  # ceil(0.1/0.03), ceil(0.15/0.03), ceil(0.45/0.03)
 
 
+@pytest.mark.parametrize("step,per_frame", [(0.1, 1), (0.05, 2), (0.005, 20)])
+def test_float32_frame_times_get_the_nominal_number_of_substeps(step, per_frame):
+    # frame times k * 0.1 in float32 differ by 0.1 +- a few ulp; that must not add a substep
+    t = torch.arange(150, dtype=torch.float32) * 0.1
+    _, nfe = odeint(lambda t, y: (torch.ones_like(y[0]),), (torch.tensor(0.0),), t, "euler", step)
+    assert nfe == 149 * per_frame
+
+
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="unknown integration method 'rk5'"):
         IntegratorConfig(method="rk5")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from pathlib import Path
@@ -12,6 +13,7 @@ import torch
 from ...config import to_dict
 from ...core.checkpoint import load_model, save_checkpoint
 from ...core.experiment import Experiment, read_experiment
+from ...core.integrate import IntegratorConfig
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
 from ...core.registry import create_model
 from ...core.train import fit
@@ -41,35 +43,59 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: Experime
                meta={"data": str(data_dir), "experiment": to_dict(exp)})
     final = out_dir / "model.pt"
     save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
-                    meta={"data": str(data_dir), "n_train": len(tr), "wall_s": hist["wall_s"][-1]})
+                    meta={"data": str(data_dir), "n_train": len(tr),
+                          "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1] if hist["wall_s"] else 0.0)})
     return final
 
 
-def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64):
-    qs = []
+def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64) -> tuple[torch.Tensor, float]:
+    """Predicted positions ``[S, T, N, 3]`` and the mean number of force evaluations per frame."""
+    qs, nfe = [], 0
     with torch.no_grad():
         for i in range(0, len(traj), batch):
             qs.append(model.simulate(traj.select(slice(i, i + batch)), frames=frames)[0])
-    return torch.cat(qs)
+            nfe += getattr(model, "last_nfe", 0)
+    return torch.cat(qs), nfe / max(1, -(-len(traj) // batch)) / max(1, frames - 1)
 
 
 def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int = 50,
-             device: str = "cpu") -> dict[str, dict[str, float]]:
-    """Table 1 N-body columns: within [0,T], within [0,3T], cross [0,3T] (``T = horizon`` frames)."""
+             device: str = "cpu", integrator: IntegratorConfig | None = None, n: int | None = None,
+             settings: tuple[str, ...] = ("within_T", "within_3T", "cross_3T")) -> dict[str, dict[str, float]]:
+    """Table 1 N-body columns: within [0,T], within [0,3T], cross [0,3T] (``T = horizon`` frames).
+
+    ``integrator`` replaces the checkpoint's at test time (Table A2's methods on one trained field);
+    ``n`` keeps the first n trajectories of each split. Each setting also reports ``nfe_per_frame``, and
+    ``diverged``: rollouts that reached NaN or inf are counted there and left out of the metrics.
+    """
     model = load_model(ckpt, device)
+    if integrator is not None:
+        if not hasattr(model, "integrator"):
+            raise ValueError(f"{ckpt}: {type(model).__name__} is a discrete transition model; it has no integrator")
+        model.integrator = integrator
     data_dir = Path(data_dir)
     out = {}
-    settings = [("within_T", "within", horizon), ("within_3T", "within", 3 * horizon), ("cross_3T", "cross", 3 * horizon)]
-    for name, split, frames in settings:
+    known = {"within_T": ("within", horizon), "within_3T": ("within", 3 * horizon), "cross_3T": ("cross", 3 * horizon)}
+    bad = [s for s in settings if s not in known]
+    if bad:
+        raise ValueError(f"unknown evaluation settings {bad}; valid: {list(known)}")
+    for name in settings:
+        split, frames = known[name]
         path = data_dir / f"{split}.npz"
         if not path.exists():
             continue
-        traj = load_trajectories(path).truncate(frames).to(device)
+        traj = load_trajectories(path).truncate(frames)
+        traj = (traj.select(slice(0, n)) if n else traj).to(device)
         t0 = time.perf_counter()
-        pred = _rollout(model, traj, traj.n_frames)
+        pred, nfe = _rollout(model, traj, traj.n_frames)
         wall = time.perf_counter() - t0
+        finite = torch.isfinite(pred).flatten(1).all(1)  # [S]
+        if not finite.any():
+            raise FloatingPointError(f"{path}: every rollout of {ckpt} contains NaN or inf")
+        diverged = int((~finite).sum())
+        if diverged:  # counted and reported; the metrics cover the trajectories that stayed finite
+            pred, traj = pred[finite], traj.select(finite)
         res = summarize(trajectory_metrics(pred, traj.q, traj.valid, traj.length))
-        res["rollout_s"] = wall
+        res["rollout_s"], res["nfe_per_frame"], res["n"], res["diverged"] = wall, nfe, len(finite), diverged
         out[name] = res
     return out
 
@@ -129,8 +155,10 @@ def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int
         m = traj.valid.float()
         err = ((q0 - traj.q[:, 0]) ** 2).sum(-1) + ((qd0 - traj.qd[:, 0]) ** 2).sum(-1)  # [B, N]
         mse = (err * m).sum(1) / (m.sum(1) * 6)
-        mean, sem = mean_sem(mse)
-        out[split] = {"mse": mean, "mse_sem": sem, "wall_s": wall, "n": len(traj), "method": method}
+        finite = torch.isfinite(mse)  # a planner whose rollout diverged recovers nothing: counted apart
+        mean, sem = mean_sem(mse[finite]) if finite.any() else (math.nan, math.nan)
+        out[split] = {"mse": mean, "mse_sem": sem, "wall_s": wall, "n": len(traj), "method": method,
+                      "diverged": int((~finite).sum())}
     return out
 
 

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from ...core.dynamics import LearnedSimulator
-from ...core.force_field import DeepONetField
+from ...core.force_field import DeepONetField, PairMLPField
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
 
@@ -19,6 +19,13 @@ class NBodyNFFConfig:
     hidden: int = 256
     layers: int = 3
     newton3: bool = False  # antisymmetric pair forces (momentum conserved); not in the paper
+    operator: str = "deeponet"  # "mlp" = the paper's "w/o NOL" ablation (one MLP per pair, no branch x trunk)
+
+    def __post_init__(self) -> None:
+        if self.operator not in ("deeponet", "mlp"):
+            raise ValueError(f"operator must be 'deeponet' or 'mlp', got {self.operator!r}")
+        if self.operator == "mlp" and self.newton3:
+            raise ValueError("newton3 is implemented for the DeepONet operator only")
     integrator: IntegratorConfig = dataclasses.field(default_factory=IntegratorConfig)
 
 
@@ -31,10 +38,13 @@ def interaction_mask(valid: torch.Tensor) -> torch.Tensor:
 class NBodyForce(nn.Module):
     """Force on each body: ``sum_s W(f_theta(m_s) * f_phi(m_q, x_q - x_s)) + b``."""
 
-    def __init__(self, hidden: int = 256, layers: int = 3, newton3: bool = False):
+    def __init__(self, hidden: int = 256, layers: int = 3, newton3: bool = False, operator: str = "deeponet"):
         super().__init__()
-        self.field = DeepONetField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers,
-                                   antisymmetric=newton3)
+        if operator == "mlp":
+            self.field = PairMLPField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers)
+        else:
+            self.field = DeepONetField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers,
+                                       antisymmetric=newton3)
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         m = ctx["mass"]  # [B, N]
@@ -46,7 +56,7 @@ class NBodyForce(nn.Module):
 
 @register_model("nbody_nff", NBodyNFFConfig)
 def build_nbody_nff(cfg: NBodyNFFConfig) -> LearnedSimulator:
-    return LearnedSimulator(NBodyForce(cfg.hidden, cfg.layers, cfg.newton3), dims=3, integrator=cfg.integrator,
+    return LearnedSimulator(NBodyForce(cfg.hidden, cfg.layers, cfg.newton3, cfg.operator), dims=3, integrator=cfg.integrator,
                             mass="explicit")
 
 

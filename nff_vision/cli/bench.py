@@ -1,0 +1,62 @@
+"""``nff bench table``: baselines and ablations side by side, written into docs/RESULTS.md."""
+from __future__ import annotations
+
+import argparse
+import datetime
+import shlex
+import sys
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="baselines and ablations of the paper, side by side")
+    v = p.add_subparsers(dest="verb", required=True)
+    t = v.add_parser("table", help="train/evaluate every comparison model (resumable) and rewrite its tables")
+    t.add_argument("--task", choices=["nbody", "iphyre"], required=True)
+    t.add_argument("--data", default="data/nbody")
+    t.add_argument("--config", default="models/nbody/config.json", help="experiment whose training settings all share")
+    t.add_argument("--only", default="", help="comma-separated entries (default: all); e.g. nff,segno")
+    t.add_argument("--minutes", type=float, default=10.0, help="training budget per model")
+    t.add_argument("--plan", action="store_true", help="also run each model's Table 3 planner")
+    t.add_argument("--plan-n", type=int, default=200)
+    t.add_argument("--plan-cross-n", type=int, default=40)
+    t.add_argument("--integrators", action="store_true", help="also the test-time integrator sweep of --ckpt")
+    t.add_argument("--ckpt", default="models/nbody/nff.pt", help="field for --integrators")
+    t.add_argument("--sweep-n", default="200,40", help="within,cross trajectories for --integrators")
+    t.add_argument("--methods", default="", help="method:step-or-tol list for --integrators, e.g. "
+                   "euler:1e-3,adaptive:1e-5 (default: the paper's Table 2 / A2 methods and ours)")
+    t.add_argument("--runs", default="runs/bench/nbody")
+    t.add_argument("--results", default="out/results/bench/nbody")
+    t.add_argument("--render-only", action="store_true", help="only rewrite the tables from existing results")
+    t.add_argument("--doc", default="docs/RESULTS.md")
+    t.set_defaults(func=_table)
+
+
+def _table(a: argparse.Namespace) -> None:
+    if a.task == "iphyre":
+        raise ValueError("the I-PHYRE comparison (IN and SlotFormer on I-PHYRE, Table 1 and A5) is not built yet; "
+                         "only --task nbody runs")
+    from pathlib import Path
+
+    from ..domains.nbody import api, compare
+    from ..report import machine, replace_section
+
+    names = [n for n in a.only.split(",") if n] or list(compare.ENTRIES)
+    if not a.render_only:
+        base = api.load_experiment(a.config)
+        compare.constant_velocity(a.data, a.results)
+        for name in names:
+            res = compare.run_entry(name, a.data, a.runs, a.results, base, a.minutes, plan=a.plan,
+                                    plan_n=a.plan_n, plan_cross_n=a.plan_cross_n)
+            ev = res["eval"]
+            print(f"{name}: " + ", ".join(f"{s} rmse {ev[s]['rmse']:.3f}" for s in ev))
+        if a.integrators:
+            nw, nc = (int(x) for x in a.sweep_n.split(","))
+            methods = tuple((m, float(x)) for m, x in (i.split(":") for i in a.methods.split(",") if i))
+            compare.integrator_sweep(a.ckpt, a.data, Path(a.results) / "integrators.json", nw, nc,
+                                     methods or compare.INTEGRATORS)
+    cmd = "nff " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+    block = compare.render(a.results, Path(a.results) / "integrators.json", cmd, machine(),
+                           datetime.date.today().isoformat())
+    replace_section(a.doc, "bench-nbody", block)
+    print(block)
+    print(f"rewrote the bench-nbody section of {a.doc}")

@@ -1,0 +1,22 @@
+"""Sections of docs/RESULTS.md are rewritten between their markers, and nothing else is touched."""
+import pytest
+
+from nff_vision.report import replace_section
+
+
+def test_replace_section_fills_an_empty_section_and_rewrites_a_full_one(tmp_path):
+    doc = tmp_path / "doc.md"
+    doc.write_text("head\n<!-- a:begin -->\n<!-- a:end -->\nmiddle\n<!-- b:begin -->\nold\n<!-- b:end -->\ntail\n")
+    replace_section(doc, "a", "new a\nrows")
+    replace_section(doc, "b", "new b")
+    assert doc.read_text() == ("head\n<!-- a:begin -->\nnew a\nrows\n<!-- a:end -->\nmiddle\n"
+                               "<!-- b:begin -->\nnew b\n<!-- b:end -->\ntail\n")
+    replace_section(doc, "a", "again")  # idempotent on its own output
+    assert "<!-- a:begin -->\nagain\n<!-- a:end -->" in doc.read_text() and "new b" in doc.read_text()
+
+
+def test_replace_section_names_missing_markers(tmp_path):
+    doc = tmp_path / "doc.md"
+    doc.write_text("no markers\n")
+    with pytest.raises(ValueError, match="no <!-- c:begin -->"):
+        replace_section(doc, "c", "x")
