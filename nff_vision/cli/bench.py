@@ -41,6 +41,7 @@ def _table(a: argparse.Namespace) -> None:
     from ..report import machine, replace_section
 
     names = [n for n in a.only.split(",") if n] or list(compare.ENTRIES)
+    methods = _methods(a.methods)  # bad input fails before any work
     if not a.render_only:
         base = api.load_experiment(a.config)
         compare.constant_velocity(a.data, a.results)
@@ -51,7 +52,6 @@ def _table(a: argparse.Namespace) -> None:
             print(f"{name}: " + ", ".join(f"{s} rmse {ev[s]['rmse']:.3f}" for s in ev))
         if a.integrators:
             nw, nc = (int(x) for x in a.sweep_n.split(","))
-            methods = tuple((m, float(x)) for m, x in (i.split(":") for i in a.methods.split(",") if i))
             compare.integrator_sweep(a.ckpt, a.data, Path(a.results) / "integrators.json", nw, nc,
                                      methods or compare.INTEGRATORS)
     cmd = "nff " + " ".join(shlex.quote(x) for x in sys.argv[1:])
@@ -60,3 +60,15 @@ def _table(a: argparse.Namespace) -> None:
     replace_section(a.doc, "bench-nbody", block)
     print(block)
     print(f"rewrote the bench-nbody section of {a.doc}")
+
+
+def _methods(text: str) -> tuple[tuple[str, float], ...]:
+    """``"euler:1e-3,adaptive:1e-5"`` -> ``(("euler", 0.001), ("adaptive", 1e-05))``."""
+    out = []
+    for item in filter(None, text.split(",")):
+        method, _, value = item.partition(":")
+        try:
+            out.append((method, float(value)))
+        except ValueError:
+            raise ValueError(f"--methods item {item!r} is not method:number (e.g. rk4:5e-3)") from None
+    return tuple(out)

@@ -65,6 +65,9 @@ def test_integrator_sweep_counts_evaluations(trained, nbody_data, tmp_path):
     assert again == out  # resumable: nothing recomputed
 
 
-def test_bench_cli_refuses_what_is_not_built(capsys):
+def test_bench_cli_refuses_what_is_not_built_and_names_bad_methods(capsys, tmp_path):
     assert main(["bench", "table", "--task", "iphyre"]) == 2
     assert "not built yet" in capsys.readouterr().err
+    assert main(["bench", "table", "--task", "nbody", "--only", "nff", "--integrators", "--methods", "rk4",
+                 "--results", str(tmp_path / "r"), "--runs", str(tmp_path / "runs"), "--data", str(tmp_path)]) == 2
+    assert "--methods item 'rk4' is not method:number" in capsys.readouterr().err
