@@ -49,9 +49,13 @@ class PlanConfig:
     step_size: float = 0.0  # integration step of the planning rollouts, s; 0 = the model's own
     refine_epochs: int = 30  # fine-tuning passes over the observed plays after each failure
     refine_lr: float = 1e-4
+    # frames per refinement window; 6 = the training setting, used by the recorded planning runs. Measured on
+    # the shipped model and one hinder play: 40 epochs at 1e-3 on 6-frame windows left its 15 s rollout worse
+    # (RMSE 0.114 -> 0.156), on 31-frame windows cut it to 0.005; on a weaker model 31 made it worse.
+    refine_segment: int = 6
 
     def __post_init__(self) -> None:
-        for k in ("candidates", "rounds", "trials", "chunk_frames", "refine_epochs"):
+        for k in ("candidates", "rounds", "trials", "chunk_frames", "refine_epochs", "refine_segment"):
             if getattr(self, k) < 1:
                 raise ValueError(f"plan.{k} must be >= 1, got {getattr(self, k)}")
 
@@ -125,10 +129,11 @@ def score(model: torch.nn.Module, scene: Trajectories, game: str, actions: np.nd
 def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, seed: int) -> torch.nn.Module:
     """Fine-tunes a copy of ``model`` on the observed plays with the one trainer."""
     tuned = copy.deepcopy(model)
-    tc = TrainConfig(epochs=cfg.refine_epochs, segment=6, segment_stride=5, batch_size=150, lr=cfg.refine_lr,
+    traj = to_trajectories(stack(observed))
+    segment = max(2, min(cfg.refine_segment, int(traj.length.max())))  # a play may end sooner
+    tc = TrainConfig(epochs=cfg.refine_epochs, segment=segment, segment_stride=5, batch_size=150, lr=cfg.refine_lr,
                      lr_min=cfg.refine_lr / 10, weight_decay=1e-5, autocast_bf16=True, grad_clip=1.0, seed=seed,
                      checkpoint_every=cfg.refine_epochs)
-    traj = to_trajectories(stack(observed))
     with tempfile.TemporaryDirectory() as tmp:
         fit(tuned, traj, tc, tmp, resume=False, progress=False, loss_fn=dynamic_loss)
     return tuned.eval()
