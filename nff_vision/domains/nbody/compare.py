@@ -118,6 +118,9 @@ def run_entry(name: str, data_dir: str | Path, runs: str | Path, results: str | 
     out_json, run_dir = Path(results) / f"{name}.json", Path(runs) / name
     if out_json.exists():
         res = read_json(out_json)
+        if res.get("budget_minutes") != minutes:
+            raise ValueError(f"{out_json} was trained on a {res.get('budget_minutes')}-minute budget, not {minutes}; "
+                             "pass that --minutes, or use new --runs and --results directories")
     else:
         res = train_and_evaluate(name, data_dir, run_dir, base, minutes, progress)
         write_json(out_json, res)
@@ -179,6 +182,10 @@ def integrator_sweep(ckpt: str | Path, data_dir: str | Path, out_json: str | Pat
     for method, x in methods:
         key = f"{method} {x:g}"
         if key in res:
+            had = (res[key]["within_T"]["n"], res[key]["cross_3T"]["n"])
+            if had != (n_within, n_cross):
+                raise ValueError(f"{out_json}: {key!r} was measured on {had} within/cross trajectories, not "
+                                 f"{(n_within, n_cross)}; pass that --sweep-n, or use another --results directory")
             continue
         integ = IntegratorConfig(method=method, step_size=x if method != "adaptive" else 1e-3,
                                  tol=x if method == "adaptive" else 1e-5)
