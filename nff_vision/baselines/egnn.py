@@ -66,7 +66,7 @@ class EGNNConfig(GraphConfig):
 class EGNNTransition(nn.Module):
     def __init__(self, cfg: EGNNConfig):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.uses_time = cfg, cfg.uses_time
         self.embed = nn.Linear(1 + len(cfg.node_ctx), cfg.hidden)
         self.layers = nn.ModuleList(EquivariantLayer(cfg.hidden) for _ in range(cfg.layers))
 
@@ -85,6 +85,7 @@ class EGNNTransition(nn.Module):
 
 @register_model("egnn", EGNNConfig)
 def build_egnn(cfg: EGNNConfig) -> DiscreteSimulator:
+    cfg.only_basic("egnn")
     return DiscreteSimulator(EGNNTransition(cfg), cfg.dims, cfg.substeps)
 
 
@@ -97,7 +98,7 @@ class SEGNOConfig(GraphConfig):
 class SEGNOAcceleration(nn.Module):
     def __init__(self, cfg: SEGNOConfig):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.uses_time = cfg, cfg.uses_time
         self.embed = nn.Linear(1 + len(cfg.node_ctx), cfg.hidden)
         self.layers = nn.ModuleList(EquivariantLayer(cfg.hidden) for _ in range(cfg.layers))
 
@@ -114,4 +115,5 @@ class SEGNOAcceleration(nn.Module):
 
 @register_model("segno", SEGNOConfig)
 def build_segno(cfg: SEGNOConfig) -> LearnedSimulator:
+    cfg.only_basic("segno")
     return LearnedSimulator(SEGNOAcceleration(cfg), cfg.dims, cfg.integrator, mass="none")

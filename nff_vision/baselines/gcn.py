@@ -25,7 +25,7 @@ class GCNConfig(GraphConfig):
 class GCNTransition(nn.Module):
     def __init__(self, cfg: GCNConfig):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.uses_time = cfg, cfg.uses_time
         self.inp = nn.Linear(2 * cfg.dims + len(cfg.node_ctx), cfg.hidden)
         self.convs = nn.ModuleList(nn.Linear(cfg.hidden, cfg.hidden) for _ in range(cfg.layers))
         self.out = nn.Linear(cfg.hidden, 2 * cfg.dims)
@@ -46,4 +46,5 @@ class GCNTransition(nn.Module):
 
 @register_model("gcn", GCNConfig)
 def build_gcn(cfg: GCNConfig) -> DiscreteSimulator:
+    cfg.only_basic("gcn")
     return DiscreteSimulator(GCNTransition(cfg), cfg.dims, cfg.substeps)

@@ -30,7 +30,7 @@ class GraphODEConfig(GraphConfig):
 class GraphODEAcceleration(nn.Module):
     def __init__(self, cfg: GraphODEConfig):
         super().__init__()
-        self.cfg, d, hid = cfg, cfg.dims, cfg.hidden
+        self.cfg, d, hid, self.uses_time = cfg, cfg.dims, cfg.hidden, cfg.uses_time
         self.embed = nn.Linear(d + len(cfg.node_ctx), hid)
         self.edges = nn.ModuleList(nn.Sequential(mlp(2 * hid + 2 * d, hid, hid, 2), nn.ReLU()) for _ in range(cfg.layers))
         self.nodes = nn.ModuleList(mlp(2 * hid, hid, hid, 2) for _ in range(cfg.layers))
@@ -49,4 +49,5 @@ class GraphODEAcceleration(nn.Module):
 
 @register_model("graph_ode", GraphODEConfig)
 def build_graph_ode(cfg: GraphODEConfig) -> LearnedSimulator:
+    cfg.only_basic("graph_ode")
     return LearnedSimulator(GraphODEAcceleration(cfg), cfg.dims, cfg.integrator, mass="none")

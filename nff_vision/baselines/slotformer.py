@@ -14,7 +14,7 @@ from torch import nn
 
 from ..core.dynamics import DiscreteSimulator
 from ..core.registry import register_model
-from .graph import GraphConfig, node_scalars
+from .graph import GraphConfig, field, node_scalars
 
 
 @dataclasses.dataclass
@@ -25,6 +25,9 @@ class SlotFormerConfig(GraphConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.edge_ctx or self.receivers or self.node_q:
+            raise ValueError("slotformer's tokens hold each object's whole state and attend over every existing "
+                             "object: node_q, edge_ctx and receivers do not apply")
         if self.d_model % self.heads:
             raise ValueError(f"d_model {self.d_model} must be divisible by heads {self.heads}")
 
@@ -32,7 +35,7 @@ class SlotFormerConfig(GraphConfig):
 class SlotTransition(nn.Module):
     def __init__(self, cfg: SlotFormerConfig):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.uses_time = cfg, cfg.uses_time
         self.embed = nn.Linear(2 * cfg.dims + len(cfg.node_ctx), cfg.d_model)
         layer = nn.TransformerEncoderLayer(cfg.d_model, cfg.heads, dim_feedforward=cfg.hidden, dropout=0.0,
                                            batch_first=True, norm_first=True)
@@ -42,7 +45,8 @@ class SlotTransition(nn.Module):
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], h: float):
         D = q.shape[-1]
         tokens = self.embed(torch.cat([q, qd, node_scalars(ctx, self.cfg.node_ctx, q)], -1))  # [B, N, C]
-        pad = ~(ctx[self.cfg.exists] > 0) if self.cfg.exists in ctx else None
+        exists = self.cfg.exists in ctx or self.cfg.exists == "present"
+        pad = ~(field(ctx, self.cfg.exists) > 0) if exists else None
         rate = self.out(self.encoder(tokens, src_key_padding_mask=pad)).float()
         return q + h * rate[..., :D], qd + h * rate[..., D:]
 

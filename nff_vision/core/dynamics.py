@@ -103,7 +103,8 @@ class DiscreteSimulator(Simulator):
 
     Args:
         transition: ``nn.Module`` with ``forward(q, qd, ctx, h) -> (q_next, qd_next)`` ``[B, N, D]``, the state
-            ``h`` later (``h`` a float, the substep).
+            ``h`` later (``h`` a float, the substep). With ``uses_time = True`` it also gets the time of the
+            state it steps as ``ctx['t']`` (as ``LearnedSimulator`` passes it to a force model).
         dims: generalised coordinates per object (D).
         substeps: transitions per output interval (the paper's "w/o ODE" model steps at 5e-3, i.e. 20 per
             N-body frame; 1 = one transition per frame).
@@ -135,8 +136,10 @@ class DiscreteSimulator(Simulator):
         qd = qd0 if movable is None else qd0 * movable
         qs, qds = [q], [qd]
         h = float(diffs[0]) / self.substeps if len(diffs) else 0.0
-        for _ in range(len(diffs) * self.substeps):
-            q1, qd1 = self.transition(q, qd, ctx, h)
+        timed = getattr(self.transition, "uses_time", False)
+        for k in range(len(diffs) * self.substeps):
+            step_ctx = {**ctx, "t": times[0] + k * h} if timed else ctx  # the time of the state being stepped
+            q1, qd1 = self.transition(q, qd, step_ctx, h)
             if movable is not None:  # objects that must not move keep their state
                 q1, qd1 = torch.where(movable > 0, q1, q), torch.where(movable > 0, qd1, qd)
             q, qd = q1.float(), qd1.float()

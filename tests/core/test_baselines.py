@@ -113,3 +113,43 @@ def test_baseline_configs_fail_loudly():
     with pytest.raises(KeyError, match="ctx"):
         q, qd, ctx = scene()
         create_model("gcn", {"node_ctx": ["charge"], **SMALL}).rollout(q, qd, ctx, torch.tensor([0.0, 0.1]))
+
+
+def test_graph_fields_read_pair_codes_and_the_time_of_removal():
+    from nff_vision.baselines.graph import field, pairs
+
+    bond = torch.tensor([[[0, 1, 2], [1, 0, 0], [2, 0, 0]]])
+    assert torch.equal(field({"bond": bond}, "bond=2"), bond == 2)
+    ctx = {"elim_time": torch.tensor([[math.inf, 0.5, -math.inf]]), "t0": torch.zeros(1), "t": torch.tensor(0.3)}
+    assert field(ctx, "present").tolist() == [[True, True, False]]  # padding (-inf) never exists
+    later = {**ctx, "t": torch.tensor(0.6)}
+    assert field(later, "present").tolist() == [[True, False, False]]  # removed at 0.5
+    assert len(pairs(later, "present", torch.zeros(1, 3, 2))[0]) == 0  # one object left: no pair
+    b, i, j = pairs({**ctx, "movable": torch.tensor([[1.0, 0.0, 0.0]])}, "present", torch.zeros(1, 3, 2), "movable")
+    assert (i.tolist(), j.tolist()) == ([0], [1])  # only the movable object receives
+    with pytest.raises(KeyError, match=r"'present' needs ctx \['t'\]"):
+        field({"elim_time": ctx["elim_time"], "t0": ctx["t0"]}, "present")
+
+
+def test_options_a_model_does_not_read_are_refused():
+    with pytest.raises(ValueError, match="gcn does not support"):
+        create_model("gcn", {**SMALL, "edge_ctx": ["bond=1"]})
+    with pytest.raises(ValueError, match="node_q, edge_ctx and receivers do not apply"):
+        create_model("slotformer", {**SMALL, "node_q": [2]})
+    with pytest.raises(ValueError, match="outside 0..2"):
+        create_model("interaction_network", {**SMALL, "node_q": [3]})
+
+
+def test_discrete_simulator_passes_the_time_of_each_stepped_state():
+    seen = []
+
+    class Clock(nn.Module):
+        uses_time = True
+
+        def forward(self, q, qd, ctx, h):
+            seen.append(float(ctx["t"]))
+            return q + h * qd, qd
+
+    q = torch.zeros(1, 1, 2)
+    DiscreteSimulator(Clock(), 2, substeps=2).rollout(q, q + 1, {}, torch.tensor([1.0, 1.5, 2.0]))
+    assert seen == pytest.approx([1.0, 1.25, 1.5, 1.75])

@@ -45,7 +45,7 @@ def test_comparison_entry_trains_on_a_budget_resumes_and_renders(nbody_data, tmp
     assert cv["eval"]["within_3T"]["rmse"] > cv["eval"]["within_T"]["rmse"] > 0  # orbits curve away from straight lines
     md = compare.render(res, None, "cmd", "machine", "today")
     assert "| constant velocity (no model) |" in md
-    assert "| IN = w/o ODE (learned transition) |" in md and "0.200 / 0.354" in md and "gradient" in md
+    assert "| IN (learned transition, one per frame) |" in md and "| 0.200 |" in md and "gradient" in md
 
 
 def test_discrete_model_cannot_plan_backward(nbody_data, tmp_path, bench_base):
@@ -65,9 +65,11 @@ def test_integrator_sweep_counts_evaluations(trained, nbody_data, tmp_path):
     assert again == out  # resumable: nothing recomputed
 
 
-def test_bench_cli_refuses_what_is_not_built_and_names_bad_methods(capsys, tmp_path):
-    assert main(["bench", "table", "--task", "iphyre"]) == 2
-    assert "not built yet" in capsys.readouterr().err
+def test_bench_cli_names_bad_entries_and_methods(capsys, tmp_path):
+    assert main(["bench", "table", "--task", "iphyre", "--only", "gcn", "--results", str(tmp_path / "r")]) == 2
+    assert "unknown I-PHYRE entries ['gcn']" in capsys.readouterr().err
+    assert main(["bench", "table", "--task", "iphyre", "--plan", "--nff-plan", str(tmp_path / "none")]) == 2
+    assert "no NFF planning records" in capsys.readouterr().err
     assert main(["bench", "table", "--task", "nbody", "--only", "nff", "--integrators", "--methods", "rk4",
                  "--results", str(tmp_path / "r"), "--runs", str(tmp_path / "runs"), "--data", str(tmp_path)]) == 2
     assert "--methods item 'rk4' is not method:number" in capsys.readouterr().err

@@ -185,6 +185,9 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
     from ...core.checkpoint import load_model
 
     model = load_model(ckpt)
+    if cfg.step_size and not hasattr(model, "integrator"):
+        raise ValueError(f"{ckpt}: {type(model).__name__} steps once per frame and has no integration step to set; "
+                         "plan it with step_size 0")
     if cfg.step_size:
         model.integrator = dataclasses.replace(model.integrator, step_size=cfg.step_size)
     out_dir = Path(out_dir)

@@ -10,22 +10,18 @@ rerun skips entries already done, and an interrupted training resumes from its c
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
-import math
-import time
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from ...config import to_dict
+from ...core.budget import budget_config
 from ...core.checkpoint import read_checkpoint
-from ...core.data import segments
 from ...core.integrate import IntegratorConfig
 from ...core.metrics import summarize, trajectory_metrics
 from ...core.registry import create_model
-from ...core.train import TrainConfig, segment_loss
 from ...io import read_json, write_json
 from . import api
 from .data import load_trajectories
@@ -44,7 +40,8 @@ class Entry:
 ENTRIES: dict[str, Entry] = {
     "nff": Entry("nbody_nff", {}, "NFF (DeepONet + ODE)", "backward"),
     "nff_mlp": Entry("nbody_nff", {"operator": "mlp"}, "w/o NOL (MLP pair force + ODE)", "backward"),
-    "interaction_network": Entry("interaction_network", {}, "IN = w/o ODE (learned transition)", "gradient"),
+    "interaction_network": Entry("interaction_network", {}, "IN (learned transition, one per frame)", "gradient"),
+    "wo_ode": Entry("interaction_network", {"substeps": 20}, "w/o ODE (IN stepping at 5e-3)", "gradient"),
     "slotformer": Entry("slotformer", {}, "SlotFormer (state tokens)", "gradient"),
     "segno": Entry("segno", {}, "SEGNO (equivariant graph ODE)", "backward"),
     "gcn": Entry("gcn", {}, "GCN", "gradient"),
@@ -57,8 +54,7 @@ ENTRIES: dict[str, Entry] = {
 PAPER_RMSE = {"nff": (0.097, 0.525, 1.226), "nff_mlp": (0.120, 0.540, 1.347),
               "interaction_network": (0.200, 0.752, 6.942), "slotformer": (0.214, 1.092, 2.533),
               "segno": (0.079, 0.690, 2.759), "gcn": (0.256, 0.890, 4.343), "egnn": (0.096, 0.718, 8.394),
-              "graph_ode": (0.252, 0.974, 3.920)}
-PAPER_WO_ODE = (0.354, 0.949, 3.518)  # Table 2, w/o ODE (IN stepping at 5e-3)
+              "graph_ode": (0.252, 0.974, 3.920), "wo_ode": (0.354, 0.949, 3.518)}  # wo_ode: Table 2
 PAPER_PLAN = {"nff": (0.067, 0.140), "interaction_network": (0.651, 4.654), "slotformer": (0.837, 4.018)}
 # Table A2: Euler 5e-3 and adaptive 1e-5 share Table 2's numbers; (within [0,T], cross) RMSE and relative steps.
 PAPER_INTEGRATORS = {"euler 0.001": (0.097, 1.226, None), "euler 0.005": (0.120, 1.251, 1.00),
@@ -68,40 +64,9 @@ PAPER_INTEGRATORS = {"euler 0.001": (0.097, 1.226, None), "euler 0.005": (0.120,
                      "adaptive 1e-07": (0.095, 1.556, 1.07)}
 
 
-def seconds_per_step(model: torch.nn.Module, train, cfg: TrainConfig, steps: int = 3) -> float:
-    """Wall time of one training step of ``model`` (a copy: the real run starts from the same weights)."""
-    model = copy.deepcopy(model)
-    segs = segments(train, cfg.segment, cfg.segment_stride)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    gen = torch.Generator().manual_seed(0)
-    times = []
-    for k in range(steps + 1):  # the first step warms up
-        batch = segs.select(torch.randperm(len(segs), generator=gen)[:cfg.batch_size]).compact()
-        t0 = time.perf_counter()
-        loss = segment_loss(model, batch, cfg)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        if k:
-            times.append(time.perf_counter() - t0)
-    return sorted(times)[len(times) // 2]
-
-
 def model_config(entry: Entry, base: api.ExperimentConfig) -> dict:
     """The entry's model config; entries of the base experiment's model start from its config."""
     return {**base.model_config, **entry.model_config} if entry.model == base.model else dict(entry.model_config)
-
-
-def budget_config(entry: Entry, data_dir: Path, base: api.ExperimentConfig, minutes: float) -> tuple[TrainConfig, float]:
-    """``base.train`` with the number of epochs that ``minutes`` of this model's training buy (at least 1)."""
-    train = load_trajectories(data_dir / "train.npz")
-    torch.manual_seed(base.train.seed)
-    s = seconds_per_step(create_model(entry.model, model_config(entry, base)), train, base.train)
-    n_segs = len(segments(train, base.train.segment, base.train.segment_stride))
-    epoch_s = s * math.ceil(n_segs / base.train.batch_size)
-    epochs = max(1, int(minutes * 60 / epoch_s))
-    return dataclasses.replace(base.train, epochs=epochs, max_minutes=1.5 * minutes + 0.5,  # a safety stop only
-                               checkpoint_every=max(1, epochs // 10)), epoch_s
 
 
 def run_entry(name: str, data_dir: str | Path, runs: str | Path, results: str | Path, base: api.ExperimentConfig,
@@ -137,13 +102,9 @@ def train_and_evaluate(name: str, data_dir: Path, run_dir: Path, base: api.Exper
                        progress: bool) -> dict[str, Any]:
     """Trains on the budget (resuming a started run with the epochs it chose) and evaluates (Table 1)."""
     entry = ENTRIES[name]
-    budget = run_dir / "budget.json"
-    if budget.exists():
-        b = read_json(budget)
-        cfg, epoch_s = TrainConfig(**b["train_config"]), b["timed_epoch_s"]
-    else:
-        cfg, epoch_s = budget_config(entry, data_dir, base, minutes)
-        write_json(budget, {"train_config": to_dict(cfg), "timed_epoch_s": epoch_s, "minutes": minutes})
+    torch.manual_seed(base.train.seed)
+    model = create_model(entry.model, model_config(entry, base))
+    cfg, epoch_s = budget_config(run_dir, model, load_trajectories(data_dir / "train.npz"), base.train, minutes)
     exp = api.ExperimentConfig(model=entry.model, model_config=model_config(entry, base), train=cfg)
     ckpt = run_dir / "model.pt"
     if not ckpt.exists():
@@ -225,12 +186,8 @@ def render(results: str | Path, integrators: str | Path | None, cmd: str, machin
         lines.append("| constant velocity (no model) | — | — | — | — | " + " | ".join(
             f"{_cell(ev.get(s))} | —" for s in ("within_T", "within_3T", "cross_3T")) + " |")
     for name, r in rows.items():
-        ev, paper = r["eval"], PAPER_RMSE[name]
-        if name == "interaction_network":
-            paper_txt = [f"{a:.3f} / {b:.3f}" for a, b in zip(paper, PAPER_WO_ODE)]  # Table 1 IN / Table 2 w/o ODE
-        else:
-            paper_txt = [f"{a:.3f}" for a in paper]
-        lines.append(f"| {r['label']} | {r['parameters'] / 1e3:.0f}k | {r['budget_minutes']:g} min × {r['threads']} thr | "
+        ev, paper_txt = r["eval"], [f"{a:.3f}" for a in PAPER_RMSE[name]]
+        lines.append(f"| {ENTRIES[name].label} | {r['parameters'] / 1e3:.0f}k | {r['budget_minutes']:g} min × {r['threads']} thr | "
                      f"{r['epochs_run']} | {r['train_wall_s'] / 60:.1f} | " + " | ".join(
                          f"{_cell(ev.get(s))} | {p}" for s, p in zip(("within_T", "within_3T", "cross_3T"), paper_txt)) + " |")
     planned = {n: r for n, r in rows.items() if "plan" in r}
@@ -242,7 +199,7 @@ def render(results: str | Path, integrators: str | Path | None, cmd: str, machin
         for name, r in planned.items():
             w, c = r["plan"].get("within"), r["plan"].get("cross")
             pw, pc = (f"{x:.3f}" for x in PAPER_PLAN[name]) if name in PAPER_PLAN else ("—", "—")
-            lines.append(f"| {r['label']} | {ENTRIES[name].planner} | {w['n']} | {_plan_cell(w)} | {pw} | "
+            lines.append(f"| {ENTRIES[name].label} | {ENTRIES[name].planner} | {w['n']} | {_plan_cell(w)} | {pw} | "
                          f"{w['wall_s']:.1f} | {c['n']} | {_plan_cell(c)} | {pc} | {c['wall_s']:.1f} |")
     if integrators and Path(integrators).exists():
         sweep = read_json(integrators)

@@ -1,0 +1,66 @@
+"""Training on a compute budget: a number of minutes turned into a number of epochs, so that every model of a
+comparison gets the same wall time and still runs its cosine schedule to the end.
+
+The epochs are chosen once, by timing a few training steps of the model on the real data, and stored in
+``<run>/budget.json``: a resumed run keeps them whatever the machine's speed is on the day.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import torch
+
+from ..config import to_dict
+from ..io import read_json, write_json
+from .data import Trajectories, segments
+from .train import LossFn, TrainConfig, segment_loss
+
+
+def seconds_per_step(model: torch.nn.Module, train: Trajectories, cfg: TrainConfig, steps: int = 3,
+                     loss_fn: LossFn = segment_loss) -> float:
+    """Median wall time of one training step of ``model`` (a copy: the real run starts from the same weights)."""
+    model = copy.deepcopy(model)
+    segs = segments(train, cfg.segment, cfg.segment_stride)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    gen = torch.Generator().manual_seed(0)
+    times = []
+    for k in range(steps + 1):  # the first step warms up
+        batch = segs.select(torch.randperm(len(segs), generator=gen)[:cfg.batch_size]).compact()
+        t0 = time.perf_counter()
+        loss = loss_fn(model, batch, cfg)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if k:
+            times.append(time.perf_counter() - t0)
+    return sorted(times)[len(times) // 2]
+
+
+def budget_config(run_dir: str | Path, model: torch.nn.Module, train: Trajectories, cfg: TrainConfig,
+                  minutes: float, max_epochs: int | None = None,
+                  loss_fn: LossFn = segment_loss) -> tuple[TrainConfig, float]:
+    """``cfg`` with the epochs that ``minutes`` of this model's training buy (at least 1, at most
+    ``max_epochs``), and the timed seconds per epoch; read back from ``run_dir/budget.json`` when it exists.
+
+    A stored budget of other minutes is refused by name (its checkpoints belong to that budget).
+    """
+    path = Path(run_dir) / "budget.json"
+    if path.exists():
+        b = read_json(path)
+        if b.get("minutes") != minutes:
+            raise ValueError(f"{path} holds a {b.get('minutes')}-minute budget, not {minutes}; pass that budget "
+                             "or use another run directory")
+        return TrainConfig(**b["train_config"]), b["timed_epoch_s"]
+    s = seconds_per_step(model, train, cfg, loss_fn=loss_fn)
+    epoch_s = s * math.ceil(len(segments(train, cfg.segment, cfg.segment_stride)) / cfg.batch_size)
+    epochs = max(1, int(minutes * 60 / epoch_s))
+    if max_epochs is not None:
+        epochs = min(epochs, max_epochs)
+    out = dataclasses.replace(cfg, epochs=epochs, max_minutes=1.5 * minutes + 0.5,  # a safety stop only
+                              checkpoint_every=max(1, epochs // 10))
+    write_json(path, {"train_config": to_dict(out), "timed_epoch_s": epoch_s, "minutes": minutes})
+    return out, epoch_s
