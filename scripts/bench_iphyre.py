@@ -23,6 +23,7 @@ from nff_vision.domains.iphyre.api import dynamic_loss, load_experiment
 from nff_vision.domains.iphyre.data import load_trajectories
 from nff_vision.domains.iphyre.simulate import eliminable_centres
 from nff_vision.io import write_json
+from nff_vision.runtime import configure
 
 
 def step_time(model, batch, cfg, repeats: int) -> float:
@@ -36,6 +37,7 @@ def step_time(model, batch, cfg, repeats: int) -> float:
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default="data/generated/iphyre")
     ap.add_argument("--config", default="models/iphyre/config.json")

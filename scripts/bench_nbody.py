@@ -18,6 +18,7 @@ from nff_vision.core.train import segment_loss
 from nff_vision.domains.nbody.data import load_trajectories
 from nff_vision.domains.nbody.model import interaction_mask
 from nff_vision.io import write_json
+from nff_vision.runtime import configure
 
 
 class LoopForce(torch.nn.Module):
@@ -66,6 +67,7 @@ def train_step_time(model, segs, cfg, reps):
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default="data/nbody")
     ap.add_argument("--batch", type=int, default=2250)

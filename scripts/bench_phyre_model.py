@@ -21,6 +21,7 @@ from nff_vision.domains.phyre.api import predict_states
 from nff_vision.domains.phyre.goal import goal_gap, goal_score
 from nff_vision.domains.phyre.states import BankBuilder, candidate_states, shard_states
 from nff_vision.vision.encoder import MaskEncoder
+from nff_vision.runtime import configure
 
 
 def best_of(fn, repeat: int = 3) -> float:
@@ -33,6 +34,7 @@ def best_of(fn, repeat: int = 3) -> float:
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--data", required=True)
     p.add_argument("--shards", type=int, default=10, help="shards whose masks feed the encoder benchmark")

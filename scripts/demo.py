@@ -29,6 +29,7 @@ from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import GenerateConfig, generate
 from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import write_json
+from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100")
@@ -50,6 +51,7 @@ def plan_and_report(out: Path, nff_ckpt: Path, clf_ckpt: Path, cfg: plan.PlanCon
 
 
 def main(argv: list[str] | None = None) -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="out/demo")
     ap.add_argument("--templates", type=int, default=5, help="training templates of cross fold 1")

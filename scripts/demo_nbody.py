@@ -24,11 +24,13 @@ from nff_vision.domains.nbody.data import load_trajectories
 from nff_vision.domains.nbody.generate import generate
 from nff_vision.domains.nbody.plots import plot_field, plot_rollouts
 from nff_vision.io import write_json
+from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str] | None = None) -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scale", type=float, default=0.25, help="fraction of the paper's N-body set sizes")
     ap.add_argument("--epochs", type=int, default=300)

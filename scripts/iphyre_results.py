@@ -19,6 +19,7 @@ from pathlib import Path
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.io import write_json
 from nff_vision.report import machine, peak_rss_gib, replace_section
+from nff_vision.runtime import configure
 
 PAPER = {"within": {"rmse": 0.048, "fpe": 0.042, "pce": 0.001, "r": 0.997},
          "cross": {"rmse": 0.131, "fpe": 0.111, "pce": 0.003, "r": 0.980}}
@@ -127,6 +128,7 @@ def card(ev, args, ck, rss_t) -> str:
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ckpt", default="models/iphyre/nff.pt")
     ap.add_argument("--data", default="data/generated/iphyre")

@@ -19,11 +19,13 @@ from nff_vision.core.metrics import summarize, trajectory_metrics
 from nff_vision.domains.nbody.data import load_trajectories
 from nff_vision.domains.nbody.model import NewtonForce
 from nff_vision.io import write_json
+from nff_vision.runtime import configure
 
 SETTINGS = [("euler", 1e-3), ("euler", 5e-3), ("midpoint", 5e-3), ("rk4", 0.1), ("heun3", 0.1), ("verlet", 0.1)]
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default="data/nbody")
     ap.add_argument("--json", default=None)

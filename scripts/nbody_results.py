@@ -19,6 +19,7 @@ from nff_vision.domains.nbody import api
 from nff_vision.domains.nbody.plots import plot_field
 from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cpu_name, peak_rss_gib, replace_section
+from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_T1 = {  # Table 1, NFF column: (within [0,T], within [0,3T], cross [0,3T])
@@ -109,6 +110,7 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
     ap.add_argument("--ckpt", default="models/nbody/nff.pt")
     ap.add_argument("--data", default="data/nbody")

@@ -22,6 +22,7 @@ from nff_vision.domains.phyre import api, plan
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.io import atomic_path, write_json
 from nff_vision.report import machine, peak_rss_gib, replace_section
+from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = {"NFF (paper)": 49.22, "RPIN (paper)": 36.58, "DQN (paper)": 30.96, "random (paper, ≈)": 11.5}
@@ -107,6 +108,7 @@ def card(args, scores: dict, rss: float | None) -> str:
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
     ap.add_argument("--plan", default="runs/phyre_plan")
     ap.add_argument("--plan-log", default=None)

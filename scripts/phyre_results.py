@@ -25,6 +25,7 @@ from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import atomic_path, write_json
 from nff_vision.report import machine, peak_rss_gib, replace_section
+from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = (1, 2, 4, 8, 16)  # seconds after the ball is placed (frames are 1 s apart)
@@ -102,6 +103,7 @@ def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | Non
 
 
 def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
     ap.add_argument("--ckpt", default="models/phyre/nff.pt")
     ap.add_argument("--data", default="data/generated/phyre/ball_cross_template_fold1")

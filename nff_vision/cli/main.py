@@ -19,6 +19,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from ..runtime import configure
+
+    configure()
     try:
         args.func(args)
     except (ValueError, KeyError, FileNotFoundError, RuntimeError) as e:

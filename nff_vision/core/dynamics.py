@@ -8,7 +8,9 @@ Every model the trainer, the metrics and the planners see is a ``Simulator``:
   model*: an ``nn.Module`` with ``forward(q [B, N, D], qd [B, N, D], ctx) -> F [B, N, D]`` (generalised
   force: force, and torque where a domain rotates). The simulator divides by the mass (explicit from
   ``ctx['mass']``, learned, or none for models that predict accelerations), freezes objects that must not
-  move (``ctx['movable']``), and integrates forward or backward in time.
+  move (``ctx['movable']``), and integrates forward or backward in time. A force model may also define
+  ``prepare(ctx) -> ctx``, called once per rollout, to compute what stays fixed during it (N-body: the
+  branch network over the masses) instead of at every force evaluation.
 - ``DiscreteSimulator`` (Interaction Network, GCN, EGNN, SlotFormer: the paper's "w/o ODE" models): a
   learned map from the state at one frame to the state a fixed step later, applied autoregressively. It
   has no time-reversed form.
@@ -88,6 +90,8 @@ class LearnedSimulator(Simulator):
             raise ValueError(f"expected q0, qd0 of shape [B, N, {self.dims}], got {tuple(q0.shape)}, {tuple(qd0.shape)}")
         if "movable" in ctx:
             qd0 = qd0 * ctx["movable"][..., None]
+        if hasattr(self.force, "prepare"):
+            ctx = self.force.prepare(ctx)
 
         def field(t: torch.Tensor, y: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
             q, qd = y

@@ -26,6 +26,12 @@ def mlp(n_in: int, hidden: int, n_out: int, layers: int, act: type[nn.Module] = 
     return nn.Sequential(*mods)
 
 
+def rows(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``[P, C]``: rows ``index`` of ``x`` ``[B, M, C]`` flattened to ``[B * M, C]``. ``index_select``, whose
+    gradient is an ``index_add_``: much faster on CPU than advanced indexing's accumulating ``index_put_``."""
+    return x.reshape(-1, x.shape[-1]).index_select(0, index)
+
+
 def gather_pairs(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Indices ``(b, q, s)`` of the True entries of an interaction mask ``[B, N, N]`` (query, source)."""
     if mask.dim() != 3 or mask.shape[1] != mask.shape[2]:
@@ -56,26 +62,30 @@ class DeepONetField(nn.Module):
         self.out = nn.Linear(hidden, out_dim, bias=not antisymmetric)  # W and b of eq. (1)
         self.antisymmetric = antisymmetric
 
-    def forward(self, source: torch.Tensor, pair: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, source: torch.Tensor, pair: torch.Tensor, mask: torch.Tensor,
+                branch: torch.Tensor | None = None) -> torch.Tensor:
         """Force on every query object.
 
         Args:
             source: ``[B, N, Fb]`` per-object branch features.
             pair: ``[B, N, N, Fp]`` features of query q relative to source s at ``[:, q, s]``.
             mask: ``[B, N, N]`` bool, True where source s acts on query q.
+            branch: optional ``self.branch(source)`` ``[B, N, H]`` computed beforehand (a domain whose
+                source features do not change during a rollout computes it once per rollout).
 
         Returns:
             ``[B, N, out_dim]`` summed force (``b`` only where a query has no neighbour).
         """
         b, q, s = gather_pairs(mask)
         if self.antisymmetric:
-            prod = (self.trunk(pair[b, q, s]) * self.branch(source)[b, s]).float()
+            branch = self.branch(source) if branch is None else branch
+            prod = (self.trunk(pair[b, q, s]) * branch[b, s]).float()
             return self._antisymmetric_sum(prod, b, q, s, mask)
-        return self.forward_pairs(source, pair[b, q, s], b, q, s, source.shape[1])
+        return self.forward_pairs(source, pair[b, q, s], b, q, s, source.shape[1], branch=branch)
 
     def forward_pairs(self, source: torch.Tensor, pair: torch.Tensor, b: torch.Tensor, q: torch.Tensor,
                       s: torch.Tensor, n_query: int, query: torch.Tensor | None = None,
-                      reduce: bool = True) -> torch.Tensor:
+                      reduce: bool = True, branch: torch.Tensor | None = None) -> torch.Tensor:
         """Force on every query object from an explicit list of interacting pairs.
 
         Args:
@@ -88,20 +98,21 @@ class DeepONetField(nn.Module):
             reduce: sum over each query's pairs (eq. 1). ``False`` returns every pair's own term
                 ``W (f_theta * f_phi) + b`` ``[P, out_dim]``, for a domain that shapes each pair's force
                 (e.g. a contact law) before summing.
+            branch: optional ``self.branch(source)`` ``[B, M, H]`` computed beforehand.
 
         Returns:
             ``[B, n_query, out_dim]`` summed force (``b`` only where a query has no neighbour).
         """
-        B = source.shape[0]
-        branch = self.branch(source)  # [B, M, H], once per object
+        B, M = source.shape[:2]
+        branch = self.branch(source) if branch is None else branch  # [B, M, H], once per object
         if query is None:
             trunk = self.trunk(pair)
         else:
             first, rest = self.trunk[0], self.trunk[1:]
             fp = pair.shape[-1]
-            h = pair @ first.weight[:, :fp].T + (query @ first.weight[:, fp:].T)[b, q] + first.bias
-            trunk = rest(h)  # [P, H], once per interacting pair
-        prod = (trunk * branch[b, s]).float()  # [P, H]; summed in fp32 even under autocast
+            own = rows(query @ first.weight[:, fp:].T, b * query.shape[1] + q)
+            trunk = rest(pair @ first.weight[:, :fp].T + own + first.bias)  # [P, H], once per interacting pair
+        prod = (trunk * rows(branch, b * M + s)).float()  # [P, H]; summed in fp32 even under autocast
         if not reduce:
             return self.out(prod)
         summed = prod.new_zeros(B * n_query, prod.shape[-1]).index_add_(0, b * n_query + q, prod)

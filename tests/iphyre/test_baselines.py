@@ -94,6 +94,11 @@ def test_comparison_trains_on_a_budget_plans_like_the_nff_and_renders(support_da
                 "| within | NFF (shipped checkpoint) (4 plays", "| IN (learned transition) | + refinement |",
                 "| random | — |", "0.124 / 0.129 / 0.004 / 0.993"):
         assert row in md, row
+    rec_path = runs / "interaction_network" / "plan" / "support.json"
+    rec["actions"]["random"][0] = [9.9] * len(rec["actions"]["random"][0])
+    rec_path.write_text(json.dumps(rec))
+    with pytest.raises(ValueError, match="executed other random sequences"):
+        compare.plan_summaries(runs, tmp_path / "nff_plan")
 
 
 def test_planner_refuses_an_integration_step_for_a_discrete_model(support_data, tmp_path):

@@ -30,3 +30,41 @@ def test_newton_force_is_inverse_square_and_obeys_the_third_law():
     f = NewtonForce()(q, torch.zeros_like(q), ctx)
     assert torch.allclose(-f[:, 1, 0], 5.0 * 0.1 / r ** 2)
     assert torch.allclose(f[:, 0], -f[:, 1])
+
+
+def test_distance_pair_features_are_the_separation_and_its_direction():
+    from nff_vision.core.registry import create_model
+    from nff_vision.domains.nbody.model import pair_features
+
+    rel = torch.tensor([[3.0, 0.0, 4.0], [0.0, -2.0, 0.0]])
+    f = pair_features(rel, "distance")
+    torch.testing.assert_close(f[:, :3], rel)
+    torch.testing.assert_close(f[:, 3], torch.tensor([5.0, 2.0]))
+    torch.testing.assert_close(f[:, 4:], torch.tensor([[0.6, 0.0, 0.8], [0.0, -1.0, 0.0]]))
+    assert torch.equal(pair_features(rel, "relative"), rel)  # the paper's input, the default
+    model = create_model("nbody_nff", {"hidden": 16, "pair_features": "distance"})
+    assert model.force.field.trunk[0].in_features == 8  # receiver mass + 7
+
+
+def test_branch_computed_once_per_rollout_changes_no_force_or_gradient(nbody_data):
+    from nff_vision.core.registry import create_model
+
+    torch.manual_seed(0)
+    model = create_model("nbody_nff", {"hidden": 32, "integrator": {"method": "verlet", "step_size": 0.1}})
+    traj = load_trajectories(nbody_data / "train.npz").select(slice(0, 6))
+    calls = []
+    model.force.field.branch.register_forward_hook(lambda *_: calls.append(1))
+    runs = []
+    for cached in (True, False):
+        model.zero_grad()
+        if not cached:  # the plain path: the branch inside every force evaluation
+            model.force.prepare = lambda ctx: ctx
+        calls.clear()
+        q, qd = model.simulate(traj, frames=5)
+        (q.square().sum() + qd.square().sum()).backward()
+        runs.append((q, [p.grad.clone() for p in model.parameters()], len(calls)))
+    (q1, g1, n1), (q2, g2, n2) = runs
+    assert (n1, n2) == (1, 5)  # verlet: one force evaluation per frame
+    torch.testing.assert_close(q1, q2)
+    for a, b in zip(g1, g2):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)

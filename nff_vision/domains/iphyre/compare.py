@@ -119,14 +119,24 @@ def plan_baseline(name: str, runs: str | Path, nff_plan: str | Path, progress: b
 
 
 def plan_summaries(runs: str | Path, nff_plan: str | Path) -> dict[str, dict[str, Any]]:
-    """Cumulative success per round of every entry with records, over the NFF's games."""
+    """Cumulative success per round of every entry with records, each over the NFF's games it has planned.
+
+    Every baseline record must have executed the same random sequences as the NFF's record of that game
+    (same seeds, same candidates); a mismatch is refused by name.
+    """
     cfg, games = nff_plan_config(nff_plan)
     cfg = dataclasses.replace(cfg, games=",".join(games))
     out = {"nff": plan.summary(nff_plan, cfg)}
     for name in BASELINES:
         d = Path(runs) / name / "plan"
-        if d.exists():
-            out[name] = plan.summary(d, dataclasses.replace(cfg, step_size=0.0))
+        if not d.exists():
+            continue
+        for rec in sorted(d.glob("*.json")):
+            mine, nff = read_json(rec), read_json(Path(nff_plan) / rec.name)
+            if mine["actions"]["random"] != nff["actions"]["random"]:
+                raise ValueError(f"{rec} executed other random sequences than {Path(nff_plan) / rec.name}: "
+                                 "the runs did not share seeds and candidates")
+        out[name] = plan.summary(d, dataclasses.replace(cfg, step_size=0.0))
     return {k: v for k, v in out.items() if v["games"]}
 
 
@@ -166,22 +176,19 @@ def render(results: str | Path, plans: dict[str, dict[str, Any]], cmd: str, mach
                          " | ".join(_cell(ev, k) for k in METRICS) + " | " +
                          " / ".join(f"{x:g}" for x in PAPER[name][split]) + " |")
     if plans:
-        any_plan = next(iter(plans.values()))
-        lines += ["", f"**Interactive planning (Table A5)** — cumulative success 1 − Π(1 − p_i), mean ± SEM over the "
-                  f"{any_plan['games']} cross games the NFF's recorded run planned, {any_plan['trials']} trial(s) "
-                  f"each, {any_plan['candidates']} candidates per round; the same candidates for every model "
-                  "(so *random* is one row):", "",
-                  "| model | variant | round 1 | round 2 | round 3 | round 4 | round 5 | paper rounds 1–5 |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        ref = plans.get("nff") or next(iter(plans.values()))
+        lines += ["", f"**Interactive planning (Table A5)** — cumulative success 1 − Π(1 − p_i), mean ± SEM over "
+                  f"games (the cross games the NFF's recorded run planned), {ref['trials']} trial(s) each, "
+                  f"{ref['candidates']} candidates per round; every model is offered the same candidates, so "
+                  "*random* (which picks among them with the same seed) is one row:", "",
+                  "| model | variant | games | round 1 | round 2 | round 3 | round 4 | round 5 | paper rounds 1–5 |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for name, s in plans.items():
             for v in ("refined", "fixed"):
                 if v in s:
                     paper = " / ".join(f"{x:g}" for x in PAPER_PLAN[(name, v)])
                     lines.append(f"| {label(name)} | {'+ refinement' if v == 'refined' else 'no refinement'} | "
-                                 f"{_rounds(s[v])} | {paper} |")
-        randoms = {name: s["random"] for name, s in plans.items() if "random" in s}
-        if any(r != any_plan["random"] for r in randoms.values()):  # same candidates, same picks: must agree
-            raise ValueError(f"the random rows of {list(randoms)} differ: the planning runs did not share candidates")
-        lines.append(f"| random | — | {_rounds(any_plan['random'])} | "
+                                 f"{s['games']} | {_rounds(s[v])} | {paper} |")
+        lines.append(f"| random | — | {ref['games']} | {_rounds(ref['random'])} | "
                      f"{' / '.join(f'{x:g}' for x in PAPER_PLAN[(None, 'random')])} |")
     return "\n".join(lines)

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from ...core.dynamics import LearnedSimulator
-from ...core.force_field import DeepONetField, PairMLPField
+from ...core.force_field import DeepONetField, PairMLPField, gather_pairs, rows
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
 
@@ -20,13 +20,29 @@ class NBodyNFFConfig:
     layers: int = 3
     newton3: bool = False  # antisymmetric pair forces (momentum conserved); not in the paper
     operator: str = "deeponet"  # "mlp" = the paper's "w/o NOL" ablation (one MLP per pair, no branch x trunk)
+    # what the trunk sees of a pair besides the receiver's mass: "relative" = x_q - x_s (the paper's state);
+    # "distance" = that plus |x_q - x_s| and the unit vector (x_q - x_s) / |x_q - x_s| (not in the paper)
+    pair_features: str = "relative"
 
     def __post_init__(self) -> None:
         if self.operator not in ("deeponet", "mlp"):
             raise ValueError(f"operator must be 'deeponet' or 'mlp', got {self.operator!r}")
+        if self.pair_features not in PAIR_FEATURES:
+            raise ValueError(f"pair_features must be one of {list(PAIR_FEATURES)}, got {self.pair_features!r}")
         if self.operator == "mlp" and self.newton3:
             raise ValueError("newton3 is implemented for the DeepONet operator only")
     integrator: IntegratorConfig = dataclasses.field(default_factory=IntegratorConfig)
+
+
+PAIR_FEATURES = {"relative": 3, "distance": 7}  # features per pair, besides the receiver's mass
+
+
+def pair_features(rel: torch.Tensor, kind: str) -> torch.Tensor:
+    """``[..., F]`` trunk features of relative positions ``rel`` ``[..., 3]`` (see ``NBodyNFFConfig``)."""
+    if kind == "relative":
+        return rel
+    r = rel.norm(dim=-1, keepdim=True)
+    return torch.cat([rel, r, rel / r.clamp(min=1e-6)], -1)
 
 
 def interaction_mask(valid: torch.Tensor) -> torch.Tensor:
@@ -38,26 +54,45 @@ def interaction_mask(valid: torch.Tensor) -> torch.Tensor:
 class NBodyForce(nn.Module):
     """Force on each body: ``sum_s W(f_theta(m_s) * f_phi(m_q, x_q - x_s)) + b``."""
 
-    def __init__(self, hidden: int = 256, layers: int = 3, newton3: bool = False, operator: str = "deeponet"):
+    def __init__(self, hidden: int = 256, layers: int = 3, newton3: bool = False, operator: str = "deeponet",
+                 features: str = "relative"):
         super().__init__()
+        self.features = features
+        trunk_in = 1 + PAIR_FEATURES[features]
         if operator == "mlp":
-            self.field = PairMLPField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers)
+            self.field = PairMLPField(branch_in=1, trunk_in=trunk_in, out_dim=3, hidden=hidden, layers=layers)
         else:
-            self.field = DeepONetField(branch_in=1, trunk_in=4, out_dim=3, hidden=hidden, layers=layers,
+            self.field = DeepONetField(branch_in=1, trunk_in=trunk_in, out_dim=3, hidden=hidden, layers=layers,
                                        antisymmetric=newton3)
+
+    def prepare(self, ctx: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Once per rollout: the branch sees only the source's mass, which never changes."""
+        if isinstance(self.field, DeepONetField):
+            ctx = {**ctx, "branch": self.field.branch(ctx["mass"][..., None])}
+        return ctx
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         m = ctx["mass"]  # [B, N]
         B, N = m.shape
-        rel = q[:, :, None, :] - q[:, None, :, :]  # [B, Nq, Ns, 3]: query minus source
-        pair = torch.cat([m[:, :, None, None].expand(B, N, N, 1), rel], -1)  # [B, Nq, Ns, 4]
-        return self.field(m[..., None], pair, interaction_mask(ctx["movable"] > 0))  # [B, N, 3]
+        mask = interaction_mask(ctx["movable"] > 0)
+        field = self.field
+        if isinstance(field, DeepONetField) and not field.antisymmetric:  # only the interacting pairs
+            b, qi, si = gather_pairs(mask)
+            iq, is_ = b * N + qi, b * N + si
+            rel = rows(q, iq) - rows(q, is_)  # [P, 3]: query minus source
+            pair = torch.cat([rows(m[..., None], iq), pair_features(rel, self.features)], -1)  # [P, 1 + F]
+            return field.forward_pairs(m[..., None], pair, b, qi, si, N, branch=ctx.get("branch"))  # [B, N, 3]
+        rel = pair_features(q[:, :, None, :] - q[:, None, :, :], self.features)  # [B, Nq, Ns, F]: query - source
+        pair = torch.cat([m[:, :, None, None].expand(B, N, N, 1), rel], -1)  # [B, Nq, Ns, 1 + F]
+        if isinstance(field, DeepONetField):
+            return field(m[..., None], pair, mask, branch=ctx.get("branch"))
+        return field(m[..., None], pair, mask)
 
 
 @register_model("nbody_nff", NBodyNFFConfig)
 def build_nbody_nff(cfg: NBodyNFFConfig) -> LearnedSimulator:
-    return LearnedSimulator(NBodyForce(cfg.hidden, cfg.layers, cfg.newton3, cfg.operator), dims=3, integrator=cfg.integrator,
-                            mass="explicit")
+    force = NBodyForce(cfg.hidden, cfg.layers, cfg.newton3, cfg.operator, cfg.pair_features)
+    return LearnedSimulator(force, dims=3, integrator=cfg.integrator, mass="explicit")
 
 
 class NewtonForce(nn.Module):
