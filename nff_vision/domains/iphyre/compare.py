@@ -162,7 +162,8 @@ def render(results: str | Path, plans: dict[str, dict[str, Any]], cmd: str, mach
              "| split | model | params | epochs | train min × threads | RMSE | FPE | PCE | R | paper RMSE / FPE / PCE / R |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for split in ("within", "cross"):
-        ref = next((r["eval"][f"{split}_static"] for r in rows.values() if f"{split}_static" in r["eval"]), None)
+        refs = [r["eval"][f"{split}_static"] for r in rows.values() if f"{split}_static" in r["eval"]]
+        ref = max(refs, key=lambda x: x["n"]) if refs else None  # every play (a row without diverged ones)
         if ref:
             lines.append(f"| {split} | constant velocity ({ref['n']} plays) | — | — | — | " +
                          " | ".join(_cell(ref, k) for k in METRICS) + " | — |")

@@ -17,7 +17,11 @@ class NBodyNFFConfig:
     """Paper defaults (Appendix C.1; Table 2's main column integrates with Euler at 1e-3)."""
 
     hidden: int = 256
-    layers: int = 3
+    # linear layers per network: the official implementation's "3-layer MLP" is Linear(in, H) + 3 x [ReLU,
+    # Linear(H, H)] (397k parameters in all), so 4 here. The shipped checkpoint (models/nbody/config.json)
+    # still has 3: at 100 epochs 4 is far ahead, but a 700-epoch 4-layer run overfits (validation loss rises
+    # from epoch 50) and beats it on two of three settings only (docs/RESULTS.md, "network depth").
+    layers: int = 4
     newton3: bool = False  # antisymmetric pair forces (momentum conserved); not in the paper
     operator: str = "deeponet"  # "mlp" = the paper's "w/o NOL" ablation (one MLP per pair, no branch x trunk)
     # what the trunk sees of a pair besides the receiver's mass: "relative" = x_q - x_s (the paper's state);
