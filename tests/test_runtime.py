@@ -6,11 +6,11 @@ from nff_vision.runtime import configure
 
 
 def test_configure_flushes_denormal_floats_and_the_cli_applies_it():
+    torch.set_flush_denormal(False)  # other tests may have run the CLI (which configures) already
     tiny = torch.tensor([1e-40, 1e-30])  # the first is below float32's normal range
-    torch.set_flush_denormal(False)
     assert (tiny * 1.0)[0] > 0
     configure()
-    assert (tiny * 1.0).tolist() == [0.0, torch.tensor(1e-30).item()]  # normal numbers are untouched
+    assert (tiny * 1.0)[0] == 0 and (tiny * 1.0)[1] == tiny[1]  # normal numbers are untouched
     torch.set_flush_denormal(False)
-    main(["bench", "table", "--task", "iphyre", "--only", "none"])  # fails fast, after configuring
+    assert main(["bench", "table", "--task", "iphyre", "--only", "none"]) == 2  # fails fast, after configuring
     assert (tiny * 1.0)[0] == 0

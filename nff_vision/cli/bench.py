@@ -17,7 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(default: models/<task>/config.json)")
     t.add_argument("--only", default="", help="comma-separated entries (default: all); e.g. nff,segno")
     t.add_argument("--minutes", type=float, default=10.0, help="training budget per model")
-    t.add_argument("--plan", action="store_true", help="also run each model's Table 3 planner")
+    t.add_argument("--plan", action="store_true", help="also plan: N-body, each model's Table 3 planner; "
+                   "I-PHYRE, the NFF's Table A5 protocol for every baseline")
     t.add_argument("--plan-n", type=int, default=200)
     t.add_argument("--plan-cross-n", type=int, default=40)
     t.add_argument("--integrators", action="store_true", help="also the test-time integrator sweep of --ckpt")
