@@ -64,3 +64,24 @@ def budget_config(run_dir: str | Path, model: torch.nn.Module, train: Trajectori
                               checkpoint_every=max(1, epochs // 10))
     write_json(path, {"train_config": to_dict(out), "timed_epoch_s": epoch_s, "minutes": minutes})
     return out, epoch_s
+
+
+def stored_result(path: str | Path, minutes: float) -> dict | None:
+    """A comparison entry's result JSON, if written, refused by name when it belongs to another budget."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    res = read_json(path)
+    if res.get("budget_minutes") != minutes:
+        raise ValueError(f"{path} was trained on a {res.get('budget_minutes')}-minute budget, not {minutes}; "
+                         "pass that --minutes, or use new --runs and --results directories")
+    return res
+
+
+def training_record(ckpt_meta: dict) -> dict:
+    """What a results table states about a trained checkpoint (``read_checkpoint``'s dict): its model config,
+    epochs run, training wall time and parameter count."""
+    hist = ckpt_meta["history"]
+    return {"model_config": ckpt_meta["model_config"], "epochs_run": hist["epoch"][-1] if hist["epoch"] else 0,
+            "train_wall_s": ckpt_meta["meta"]["wall_s"],
+            "parameters": sum(v.numel() for v in ckpt_meta["state_dict"].values())}

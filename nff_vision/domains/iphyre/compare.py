@@ -19,7 +19,7 @@ from typing import Any
 import torch
 
 from ...config import from_dict, to_dict
-from ...core.budget import budget_config
+from ...core.budget import budget_config, stored_result, training_record
 from ...core.checkpoint import read_checkpoint
 from ...core.registry import create_model
 from ...io import read_json, write_json
@@ -60,11 +60,8 @@ def run_nff(ckpt: str | Path, data_dir: str | Path, results: str | Path, threads
     if out_json.exists():
         return read_json(out_json)
     meta = read_checkpoint(ckpt)
-    hist = meta["history"]
     res = {"entry": "nff", "label": label("nff"), "ckpt": str(ckpt), "model": meta["model_name"],
-           "epochs_run": hist["epoch"][-1] if hist["epoch"] else 0, "train_wall_s": meta["meta"]["wall_s"],
-           "threads": threads, "budget_minutes": None,
-           "parameters": sum(v.numel() for v in meta["state_dict"].values()), "eval": api.evaluate(ckpt, data_dir)}
+           **training_record(meta), "threads": threads, "budget_minutes": None, "eval": api.evaluate(ckpt, data_dir)}
     write_json(out_json, res)
     return res
 
@@ -76,11 +73,8 @@ def run_baseline(name: str, data_dir: str | Path, runs: str | Path, results: str
         raise KeyError(f"unknown I-PHYRE baseline {name!r}; valid: {list(BASELINES)}")
     model_name, model_cfg, lab = BASELINES[name]
     data_dir, run_dir, out_json = Path(data_dir), Path(runs) / name, Path(results) / f"{name}.json"
-    if out_json.exists():
-        res = read_json(out_json)
-        if res.get("budget_minutes") != minutes:
-            raise ValueError(f"{out_json} was trained on a {res.get('budget_minutes')}-minute budget, not {minutes}; "
-                             "pass that --minutes, or use new --runs and --results directories")
+    res = stored_result(out_json, minutes)
+    if res is not None:
         return res
     train = load_trajectories(data_dir / "train.npz")
     torch.manual_seed(base.train.seed)
@@ -91,12 +85,9 @@ def run_baseline(name: str, data_dir: str | Path, runs: str | Path, results: str
     if not ckpt.exists():
         exp = api.ExperimentConfig(model=model_name, model_config=model_cfg, train=cfg)
         api.train(data_dir, run_dir, exp, progress=progress)
-    meta = read_checkpoint(ckpt)
-    res = {"entry": name, "label": lab, "model": model_name, "model_config": meta["model_config"],
+    res = {"entry": name, "label": lab, "model": model_name, **training_record(read_checkpoint(ckpt)),
            "train_config": to_dict(cfg), "budget_minutes": minutes, "timed_epoch_s": epoch_s,
-           "epochs_run": meta["history"]["epoch"][-1] if meta["history"]["epoch"] else 0,
-           "train_wall_s": meta["meta"]["wall_s"], "threads": torch.get_num_threads(),
-           "parameters": sum(v.numel() for v in meta["state_dict"].values()), "eval": api.evaluate(ckpt, data_dir)}
+           "threads": torch.get_num_threads(), "eval": api.evaluate(ckpt, data_dir)}
     write_json(out_json, res)
     return res
 

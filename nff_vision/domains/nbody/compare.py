@@ -17,7 +17,7 @@ from typing import Any
 import torch
 
 from ...config import to_dict
-from ...core.budget import budget_config
+from ...core.budget import budget_config, stored_result, training_record
 from ...core.checkpoint import read_checkpoint
 from ...core.integrate import IntegratorConfig
 from ...core.metrics import summarize, trajectory_metrics
@@ -81,12 +81,8 @@ def run_entry(name: str, data_dir: str | Path, runs: str | Path, results: str | 
         raise KeyError(f"unknown comparison entry {name!r}; valid: {list(ENTRIES)}")
     entry, data_dir = ENTRIES[name], Path(data_dir)
     out_json, run_dir = Path(results) / f"{name}.json", Path(runs) / name
-    if out_json.exists():
-        res = read_json(out_json)
-        if res.get("budget_minutes") != minutes:
-            raise ValueError(f"{out_json} was trained on a {res.get('budget_minutes')}-minute budget, not {minutes}; "
-                             "pass that --minutes, or use new --runs and --results directories")
-    else:
+    res = stored_result(out_json, minutes)
+    if res is None:
         res = train_and_evaluate(name, data_dir, run_dir, base, minutes, progress)
         write_json(out_json, res)
     if plan and "plan" not in res:
@@ -109,12 +105,9 @@ def train_and_evaluate(name: str, data_dir: Path, run_dir: Path, base: api.Exper
     ckpt = run_dir / "model.pt"
     if not ckpt.exists():
         api.train(data_dir, run_dir, exp, progress=progress)
-    meta = read_checkpoint(ckpt)
-    return {"entry": name, "label": entry.label, "model": entry.model,
-            "model_config": meta["model_config"], "train_config": to_dict(cfg), "budget_minutes": minutes,
-            "timed_epoch_s": epoch_s, "epochs_run": meta["history"]["epoch"][-1] if meta["history"]["epoch"] else 0,
-            "train_wall_s": meta["meta"]["wall_s"], "threads": torch.get_num_threads(),
-            "parameters": sum(v.numel() for v in meta["state_dict"].values()), "eval": api.evaluate(ckpt, data_dir)}
+    return {"entry": name, "label": entry.label, "model": entry.model, **training_record(read_checkpoint(ckpt)),
+            "train_config": to_dict(cfg), "budget_minutes": minutes, "timed_epoch_s": epoch_s,
+            "threads": torch.get_num_threads(), "eval": api.evaluate(ckpt, data_dir)}
 
 
 def constant_velocity(data_dir: str | Path, results: str | Path, horizon: int = 50) -> dict[str, Any]:
