@@ -1,6 +1,7 @@
 """I-PHYRE speed, measured in one run: training segments/s of the shipped config, the same step with every
 object pair through the DeepONet (the official implementation evaluates all pairs and gates the force by
-contact afterwards; here: a contact margin wider than the canvas), and planning rollouts per second.
+contact afterwards; here: a contact margin wider than the canvas), the trainer's whole step in one process
+(all threads, one thread) and data-parallel over ``--procs`` processes, and planning rollouts per second.
 
     .venv/bin/python scripts/bench_iphyre.py [--data data/generated/iphyre] [--json out/bench_iphyre.json]
 
@@ -10,6 +11,7 @@ rate. Ratios compare runs made here, now.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -17,6 +19,7 @@ import numpy as np
 import torch
 
 from nff_vision.core import create_model, segments
+from nff_vision.core.budget import parallel_seconds_per_step, seconds_per_step
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import dynamic_loss, load_experiment
@@ -44,6 +47,7 @@ def main() -> None:
     ap.add_argument("--ckpt", default="models/iphyre/nff.pt", help="weights to time (contacts depend on them)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--game", default="noisy_hinder")
+    ap.add_argument("--procs", type=int, default=2, help="processes of the data-parallel measurement")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     exp = load_experiment(a.config)
@@ -63,6 +67,18 @@ def main() -> None:
     res = {"segments_per_epoch": len(segs), "batch": len(batch), "train_step_s": t_ours,
            "train_segments_per_s": len(batch) / t_ours, "all_pairs_step_s": t_dense,
            "speedup_vs_all_pairs": t_dense / t_ours, "epoch_s": per_epoch, "paper_3000_epochs_h": 3000 * per_epoch / 3600}
+    # the trainer's whole step (Adam included), one process with all threads / one thread / data parallel
+    threads, steps = torch.get_num_threads(), math.ceil(len(segs) / exp.train.batch_size)  # steps per epoch
+    rates = {f"1 process, {threads} threads": seconds_per_step(ours, tr, exp.train, a.repeats, dynamic_loss)}
+    torch.set_num_threads(1)
+    rates["1 process, 1 thread"] = seconds_per_step(ours, tr, exp.train, a.repeats, dynamic_loss)
+    torch.set_num_threads(threads)
+    rates[f"{a.procs} processes, 1 thread each"] = parallel_seconds_per_step(a.procs, ours, tr, exp.train, a.repeats,
+                                                                              dynamic_loss)
+    for name, sec in rates.items():
+        res[f"fit_step_s[{name}]"] = sec
+        res[f"paper_3000_epochs_h[{name}]"] = 3000 * steps * sec / 3600
+    res["data_parallel_speedup_vs_threads"] = rates[f"1 process, {threads} threads"] / rates[f"{a.procs} processes, 1 thread each"]
     scene = P.initial_scene(a.game)
     rng = np.random.default_rng(0)
     cands = np.stack([P.sample_actions(len(eliminable_centres(a.game)), rng) for _ in range(500)])

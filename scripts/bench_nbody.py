@@ -1,5 +1,6 @@
-"""N-body speed, measured in one run: training segments/s, rollout trajectories/s, and the ratio of our
-vectorised force field to a straightforward per-pair loop over the same weights.
+"""N-body speed, measured in one run: training segments/s (one process with all threads, one thread, and
+data-parallel processes of one thread each), rollout trajectories/s, and the ratio of our vectorised force
+field to a straightforward per-pair loop over the same weights.
 
     .venv/bin/python scripts/bench_nbody.py [--data data/nbody] [--json out/bench_nbody.json]
 
@@ -14,6 +15,7 @@ import time
 import torch
 
 from nff_vision.core import TrainConfig, create_model, segments
+from nff_vision.core.budget import parallel_seconds_per_step, seconds_per_step
 from nff_vision.core.train import segment_loss
 from nff_vision.domains.nbody.data import load_trajectories
 from nff_vision.domains.nbody.model import interaction_mask
@@ -72,6 +74,9 @@ def main() -> None:
     ap.add_argument("--data", default="data/nbody")
     ap.add_argument("--batch", type=int, default=2250)
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--settings", default="verlet-bf16,verlet-fp32,rk4-bf16,euler-bf16",
+                    help="training settings to time (euler-bf16, the paper's, takes minutes and ~15 GB)")
+    ap.add_argument("--procs", type=int, default=2, help="processes of the data-parallel measurement")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     res: dict = {"machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads",
@@ -80,10 +85,15 @@ def main() -> None:
     segs = segments(train, 5)
     print(f"{len(train)} training trajectories -> {len(segs)} five-frame segments; batch {a.batch}")
 
-    settings = [("verlet 0.1, bf16", "verlet", 0.1, True), ("verlet 0.1, fp32", "verlet", 0.1, False),
-                ("rk4 0.1, bf16", "rk4", 0.1, True), ("euler 1e-3 (paper), bf16", "euler", 1e-3, True)]
+    settings = {"verlet-bf16": ("verlet 0.1, bf16", "verlet", 0.1, True),
+                "verlet-fp32": ("verlet 0.1, fp32", "verlet", 0.1, False),
+                "rk4-bf16": ("rk4 0.1, bf16", "rk4", 0.1, True),
+                "euler-bf16": ("euler 1e-3 (paper), bf16", "euler", 1e-3, True)}
     print("\ntraining (forward + backward + Adam):")
-    for name, method, h, bf16 in settings:
+    for key in a.settings.split(","):
+        if key not in settings:
+            raise SystemExit(f"--settings: unknown {key!r}; choose from {','.join(settings)}")
+        name, method, h, bf16 = settings[key]
         torch.manual_seed(0)
         model = create_model("nbody_nff", {"integrator": {"method": method, "step_size": h}})
         cfg = TrainConfig(batch_size=a.batch, autocast_bf16=bf16)
@@ -94,6 +104,23 @@ def main() -> None:
         epoch = len(segs) / rate
         res[f"epoch_s[{name}]"] = epoch
         print(f"  {name:<26} {rate:9.0f} segments/s   epoch {epoch:7.2f} s   5000 epochs {5000 * epoch / 3600:6.2f} h")
+
+    print(f"\ndata parallel (verlet 0.1, bf16, Adam; the batch of {a.batch} split over processes, gradients averaged):")
+    torch.manual_seed(0)
+    model = create_model("nbody_nff", {"integrator": {"method": "verlet", "step_size": 0.1}})
+    cfg = TrainConfig(batch_size=a.batch, autocast_bf16=True)
+    threads = torch.get_num_threads()
+    rates = {f"1 process, {threads} threads": a.batch / seconds_per_step(model, train, cfg, a.reps)}
+    torch.set_num_threads(1)
+    rates["1 process, 1 thread"] = a.batch / seconds_per_step(model, train, cfg, a.reps)
+    torch.set_num_threads(threads)
+    rates[f"{a.procs} processes, 1 thread each"] = a.batch / parallel_seconds_per_step(a.procs, model, train, cfg, a.reps)
+    for name, rate in rates.items():
+        res[f"train_segments_per_s[{name}]"] = rate
+        print(f"  {name:<28} {rate:9.0f} segments/s   5000 epochs {5000 * len(segs) / rate / 3600:6.2f} h")
+    speedup = rates[f"{a.procs} processes, 1 thread each"] / rates[f"1 process, {threads} threads"]
+    res["data_parallel_speedup_vs_threads"] = speedup
+    print(f"  {a.procs} processes vs 1 process of {threads} threads: {speedup:.2f}x")
 
     print("\nrollout from the initial state (no grad, fp32, verlet 0.1):")
     torch.manual_seed(0)

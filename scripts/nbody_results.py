@@ -42,7 +42,8 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
     lines = [
         f"Produced {today} on {machine} by `{cmd}`",
         f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
-        f"{integ['method']} step {integ['step_size']}, {epochs} epochs of batch {tc.get('batch_size')}, "
+        f"{ck['model_config'].get('layers', 3)} layers, {integ['method']} step {integ['step_size']}, {epochs} epochs "
+        f"of batch {tc.get('batch_size')}, augmentation {tc.get('augment') or 'none'}, "
         f"trained in {meta.get('wall_s', float('nan')) / 60:.1f} min on {meta.get('n_train', '?')} trajectories).",
         "",
         "**Table 1, N-body (ours vs the paper's NFF)** — mean ± SEM over trajectories, positions only:",
@@ -76,7 +77,8 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
     return "\n".join(lines)
 
 
-def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str, rss: float | None) -> str:
+def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str, rss: float | None,
+               where: str = "2 CPU cores") -> str:
     ck = read_checkpoint(ckpt_path)
     meta, tc, mc = ck.get("meta", {}), ck.get("train_config", {}), ck["model_config"]
     hist = ck.get("history", {})
@@ -92,8 +94,9 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
   every 5-frame segment; validation split of its own seed. `nff nbody generate --out data/nbody`.
 - **Training**: `{train_cmd}` — {hist.get('epoch', [0])[-1]} epochs, batch {tc.get('batch_size')} segments,
   Adam lr {tc.get('lr')} cosine to {tc.get('lr_min')}, weight decay {tc.get('weight_decay')},
-  grad clip {tc.get('grad_clip')}, bf16 matmuls {tc.get('autocast_bf16')}, seed {tc.get('seed')};
-  {meta.get('wall_s', float('nan')) / 60:.1f} min on 2 CPU cores{'' if rss is None else f', peak memory {rss:.2f} GiB'}.
+  grad clip {tc.get('grad_clip')}, bf16 matmuls {tc.get('autocast_bf16')}, augmentation
+  {tc.get('augment') or 'none'}, seed {tc.get('seed')};
+  {meta.get('wall_s', float('nan')) / 60:.1f} min on {where}{'' if rss is None else f', peak memory {rss:.2f} GiB'}.
 - **Metrics** (`{cmd}`; positions, mean ± SEM over 200 trajectories; see docs/RESULTS.md for the paper's):
 
 | setting | RMSE | FPE | R |
@@ -102,11 +105,22 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
 
 - Backward planning MSE (200 scenarios): within {fmt(plans['backward']['within'], 'mse')},
   cross {fmt(plans['backward']['cross'], 'mse')}.
+- **Against the paper's NFF** (Table 1): {versus(ev)}.
 - **Limits**: trained on radii 1–3 and 1–2 orbiting bodies; close encounters between orbiting bodies are
   chaotic and dominate the mean errors on 150-frame rollouts (the true force integrated by a fixed-step
-  solver has the same problem). Long-horizon and cross errors are still far above the paper's; see
-  docs/RESULTS.md ("Reading the N-body numbers").
+  solver has the same problem); see docs/RESULTS.md ("Reading the N-body numbers").
 """
+
+
+def versus(ev: dict) -> str:
+    """Which Table 1 settings this checkpoint beats the paper's NFF on, per metric (lower is better, R higher)."""
+    names = ("within [0,T]", "within [0,3T]", "cross [0,3T]")
+    parts = []
+    for k in ("rmse", "fpe", "r"):
+        ours = [ev[s][k] for s in ("within_T", "within_3T", "cross_3T")]
+        better = [n for n, o, p in zip(names, ours, PAPER_T1[k]) if (o > p if k == "r" else o < p)]
+        parts.append(f"{k.upper()} better on {len(better)} of 3" + (f" ({', '.join(better)})" if better else ""))
+    return "; ".join(parts)
 
 
 def main() -> None:
@@ -121,6 +135,7 @@ def main() -> None:
     ap.add_argument("--card", default=None, help="also write this model card (e.g. models/nbody/README.md)")
     ap.add_argument("--train-log", default=None, help="/usr/bin/time -v log of the training run (peak memory)")
     ap.add_argument("--train-cmd", default="nff nbody train --config models/nbody/config.json --out runs/nbody")
+    ap.add_argument("--train-where", default="2 CPU cores", help="what the training ran on, for the card")
     a = ap.parse_args()
     out = Path(a.out)
     ev = api.evaluate(a.ckpt, a.data)
@@ -141,7 +156,7 @@ def main() -> None:
     print(f"updated {a.results}")
     if a.card:
         with atomic_path(a.card) as tmp:
-            tmp.write_text(model_card(Path(a.ckpt), ev, plans, cmd, a.train_cmd, peak_rss_gib(a.train_log)))
+            tmp.write_text(model_card(Path(a.ckpt), ev, plans, cmd, a.train_cmd, peak_rss_gib(a.train_log), a.train_where))
         print(f"wrote {a.card}")
 
 

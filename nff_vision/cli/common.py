@@ -24,12 +24,30 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
 def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
                      func: Callable[[argparse.Namespace], None], name: str = "train") -> argparse.ArgumentParser:
     """The ``train`` verb every domain has (and any other model's training verb, ``name``): data and run
-    directories, an experiment JSON, overrides, device."""
+    directories, an experiment JSON, overrides, device, data-parallel processes."""
     t = verbs.add_parser(name, help=help)
     t.add_argument("--data", default=data)
     t.add_argument("--out", default=out)
     t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")
     t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"e.g. {example}")
     t.add_argument("--device", default="cpu")
+    t.add_argument("--procs", type=int, default=1,
+                   help="data-parallel processes of one thread each (CPU; e.g. 2 on a 2-core machine)")
     t.set_defaults(func=func)
     return t
+
+
+def run_train(a: argparse.Namespace, train: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
+    """``train(*args, **kwargs)`` in ``a.procs`` processes (``core.parallel.launch``); prints what it wrote."""
+    from pathlib import Path
+
+    from ..core.parallel import launch
+
+    if a.procs > 1 and kwargs.get("device", "cpu") != "cpu":
+        raise SystemExit(f"--procs {a.procs} runs CPU processes; it cannot be combined with --device {kwargs['device']}")
+    launch(a.procs, _call, train, args, kwargs)
+    print(f"wrote {Path(a.out) / 'model.pt'}")
+
+
+def _call(fn: Callable[..., Any], args: tuple, kwargs: dict) -> None:
+    fn(*args, **kwargs)

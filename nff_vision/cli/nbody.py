@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_train_parser, report
+from .common import add_train_parser, report, run_train
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -66,8 +66,7 @@ def _generate(a: argparse.Namespace) -> None:
 def _train(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import load_experiment, train
 
-    exp = load_experiment(a.config, a.set)
-    print(f"wrote {train(a.data, a.out, exp, device=a.device)}")
+    run_train(a, train, a.data, a.out, load_experiment(a.config, a.set), device=a.device)
 
 
 def _evaluate(a: argparse.Namespace) -> None:

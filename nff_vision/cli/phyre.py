@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from .common import add_train_parser
+from .common import add_train_parser, run_train
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -108,15 +108,13 @@ def _generate(args: argparse.Namespace) -> None:
 def _train(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import load_experiment, train
 
-    exp = load_experiment(args.config, args.set)
-    print(f"wrote {train(args.data, args.out, exp, device=args.device)}")
+    run_train(args, train, args.data, args.out, load_experiment(args.config, args.set), device=args.device)
 
 
 def _train_classifier(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import load_classifier_experiment, train_classifier
 
-    exp = load_classifier_experiment(args.config, args.set)
-    print(f"wrote {train_classifier(args.data, args.out, exp)}")
+    run_train(args, train_classifier, args.data, args.out, load_classifier_experiment(args.config, args.set))
 
 
 def _score(args: argparse.Namespace) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import tempfile
 import time
 from pathlib import Path
 
@@ -17,27 +18,50 @@ import torch
 from ..config import to_dict
 from ..io import read_json, write_json
 from .data import Trajectories, segments
+from .parallel import average_gradients, is_main, launch, rank_world
 from .train import LossFn, TrainConfig, segment_loss
 
 
 def seconds_per_step(model: torch.nn.Module, train: Trajectories, cfg: TrainConfig, steps: int = 3,
                      loss_fn: LossFn = segment_loss) -> float:
-    """Median wall time of one training step of ``model`` (a copy: the real run starts from the same weights)."""
+    """Median wall time of one training step of ``model`` (a copy: the real run starts from the same weights).
+
+    Inside a ``core.parallel`` group, a step as ``fit`` takes it there: this rank's share of the batch,
+    gradients averaged over ranks.
+    """
     model = copy.deepcopy(model)
     segs = segments(train, cfg.segment, cfg.segment_stride)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     gen = torch.Generator().manual_seed(0)
+    rank, world = rank_world()
     times = []
     for k in range(steps + 1):  # the first step warms up
-        batch = segs.select(torch.randperm(len(segs), generator=gen)[:cfg.batch_size]).compact()
+        idx = torch.randperm(len(segs), generator=gen)[:cfg.batch_size]  # the same draw on every rank
+        batch = segs.select(idx[rank::world]).compact()
         t0 = time.perf_counter()
         loss = loss_fn(model, batch, cfg)
         opt.zero_grad()
         loss.backward()
+        average_gradients(model.parameters())
         opt.step()
         if k:
             times.append(time.perf_counter() - t0)
     return sorted(times)[len(times) // 2]
+
+
+def parallel_seconds_per_step(procs: int, model: torch.nn.Module, train: Trajectories, cfg: TrainConfig,
+                              steps: int = 3, loss_fn: LossFn = segment_loss) -> float:
+    """``seconds_per_step`` of data-parallel training over ``procs`` one-thread processes (rank 0's time)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "step.json"
+        launch(procs, _timed_rank, model, train, cfg, steps, loss_fn, str(out))
+        return float(read_json(out)["seconds"])
+
+
+def _timed_rank(model, train, cfg, steps, loss_fn, out: str) -> None:
+    sec = seconds_per_step(model, train, cfg, steps, loss_fn)
+    if is_main():
+        write_json(out, {"seconds": sec})
 
 
 def budget_config(run_dir: str | Path, model: torch.nn.Module, train: Trajectories, cfg: TrainConfig,

@@ -10,11 +10,17 @@ from torch import nn
 
 from ..config import to_dict
 from ..io import atomic_path
+from .parallel import is_main
 from .registry import create_model
 
 
 def save_checkpoint(path: str | os.PathLike, model: nn.Module, **extra: Any) -> None:
-    """Atomically writes ``model`` (built by ``create_model``) and ``extra`` entries to ``path``."""
+    """Atomically writes ``model`` (built by ``create_model``) and ``extra`` entries to ``path``.
+
+    In a data-parallel group (``core.parallel``) only rank 0 writes; every rank holds the same weights.
+    """
+    if not is_main():
+        return
     payload = {"model_name": model.model_name, "model_config": to_dict(model.config),
                "state_dict": model.state_dict(), **extra}
     with atomic_path(path) as tmp:

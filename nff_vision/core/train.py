@@ -19,8 +19,10 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from ..config import to_dict
+from .augment import get_augment
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import Trajectories, segments
+from .parallel import any_rank, average_gradients, barrier, rank_world, sum_over_ranks
 
 
 @dataclasses.dataclass
@@ -42,6 +44,7 @@ class TrainConfig:
     max_minutes: float = 0.0  # stop (with a checkpoint, mid-epoch if need be) after this wall time; 0 = no limit
     group: str = ""  # ctx key: batches are cut from a group-wise shuffled order (e.g. one task's segments
     # together, so a vision model encodes each task's masks once per step); "" = plain shuffle
+    augment: str = ""  # a registered augmentation applied to every training batch (core.augment); "" = none
 
 
 def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -109,6 +112,9 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     ``until_step``, a count of steps since the start of training). A later call with
     ``resume=True`` continues exactly where it stopped (same batches, same schedule).
 
+    In a process group (``core.parallel.launch``) each rank trains on its share of every batch (rows
+    ``rank::world``) and gradients are averaged, as DistributedDataParallel does; only rank 0 writes.
+
     Returns the history: per-epoch train loss, validation loss where computed, wall time; after a
     mid-epoch stop also ``resume_at`` (epoch, step) and ``stopped_wall_s``.
     """
@@ -118,6 +124,9 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     segs = segments(train, cfg.segment, cfg.segment_stride).to(device)
     val_segs = segments(val, cfg.segment, cfg.segment_stride).to(device) if val is not None else None
     steps_per_epoch = math.ceil(len(segs) / cfg.batch_size)
+    augment = get_augment(cfg.augment) if cfg.augment else None
+    rank, world = rank_world()
+    progress = progress and rank == 0
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch, eta_min=cfg.lr_min)
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
@@ -148,15 +157,22 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
                disable=not progress, desc="train", unit="step")
     for epoch in range(start_epoch, cfg.epochs):
         order = epoch_order(segs, cfg, epoch).to(device)
-        total = partial if epoch == start_epoch else 0.0
+        total = partial if epoch == start_epoch and rank == 0 else 0.0  # the saved sum is over all ranks
         first = start_step if epoch == start_epoch else 0
         for i in range(first, steps_per_epoch):
-            batch = segs.select(order[i * cfg.batch_size:(i + 1) * cfg.batch_size]).compact()
-            loss = loss_fn(model, batch, cfg)
-            if not torch.isfinite(loss):
+            batch = segs.select(order[i * cfg.batch_size:(i + 1) * cfg.batch_size][rank::world])
+            if len(batch) and augment is not None:  # seeded per step (and rank): a resumed run draws the same
+                seed = (cfg.seed * 1_000_003 + epoch) * 100_003 + i + rank * 999_999_937  # transforms
+                batch = augment(batch, torch.Generator().manual_seed(seed))
+            if len(batch):
+                loss = loss_fn(model, batch.compact(), cfg)
+            else:  # a last batch smaller than the group: this rank contributes a zero gradient
+                loss = sum(p.sum() for p in model.parameters()) * 0.0
+            if any_rank(not torch.isfinite(loss)):
                 raise FloatingPointError(f"training loss became {float(loss)} at epoch {epoch}, step {i}")
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            average_gradients(model.parameters())
             if cfg.grad_clip:
                 nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             opt.step()
@@ -166,17 +182,20 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
             bar.set_postfix(epoch=epoch + 1, loss=f"{loss.item():.3g}")
             late = bool(cfg.max_minutes and time.perf_counter() - t0 > 60 * cfg.max_minutes)
             late |= until_step is not None and epoch * steps_per_epoch + i + 1 >= until_step
+            late = any_rank(late)  # ranks' clocks differ: stop together
             if late and i + 1 < steps_per_epoch:
-                checkpoint(epoch, i + 1, total)  # out of time mid-epoch: resume at the next step
+                checkpoint(epoch, i + 1, sum_over_ranks(total)[0])  # out of time mid-epoch: resume at the next step
                 bar.close()
+                barrier()
                 return {**history, "resume_at": [epoch, i + 1], "stopped_wall_s": time.perf_counter() - t0}
         history["epoch"].append(epoch + 1)
-        history["loss"].append(total / len(segs))
+        history["loss"].append(sum_over_ranks(total)[0] / len(segs))
         history["wall_s"].append(time.perf_counter() - t0)
         done = epoch + 1 == cfg.epochs
         out_of_time = bool(cfg.max_minutes and history["wall_s"][-1] > 60 * cfg.max_minutes)
         out_of_time |= until is not None and epoch + 1 >= until
         out_of_time |= until_step is not None and (epoch + 1) * steps_per_epoch >= until_step
+        out_of_time = any_rank(out_of_time)
         if (epoch + 1) % cfg.checkpoint_every == 0 or done or out_of_time:
             vl = evaluate_loss(model, val_segs, cfg, loss_fn) if val_segs is not None else history["loss"][-1]
             history["val_loss"].append((epoch + 1, vl))
@@ -188,4 +207,5 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         if out_of_time:
             break
     bar.close()
+    barrier()
     return history

@@ -1,11 +1,15 @@
 """The real simulator behind the I-PHYRE data: replay, labels, recorded physics, the file format."""
+import math
+
 import numpy as np
 import pytest
 import torch
 
+from nff_vision.core.augment import get_augment
+
 from nff_vision.core.data import segments
 from nff_vision.domains.iphyre import games as G
-from nff_vision.domains.iphyre.data import load, save, stack, to_trajectories
+from nff_vision.domains.iphyre.data import ANGLE_SCALE, load, mirror, save, stack, to_trajectories
 from nff_vision.domains.iphyre.simulate import SPRING, JOINT, eliminable_centres, play, sample_actions
 from nff_vision.io import DataFileError
 
@@ -105,3 +109,43 @@ def test_core_view_units_and_segment_times():
     segs = segments(traj, 6, 5)
     assert torch.allclose(segs.ctx["t0"], torch.arange(len(segs)) * 0.5)  # windows start 5 frames apart
     assert traj.compact().ctx["bond"].shape[1:] == (ep.n_objects, ep.n_objects)
+
+
+def _mirrored_spec(spec: dict) -> dict:
+    flip = lambda x: G.CANVAS - x  # noqa: E731
+    return {**spec, "block": [[[flip(a[0]), a[1]], [flip(b[0]), b[1]]] for a, b in spec["block"]],
+            "ball": [[flip(x), y, r] for x, y, r in spec["ball"]]}
+
+
+@pytest.mark.parametrize("game, frames", [("support", 150), ("pendulum", 150), ("impulse_spring", 150), ("seesaw", 20)])
+def test_mirror_augmentation_is_what_pymunk_plays_on_the_mirrored_layout(game, frames, monkeypatch):
+    """The ``mirror`` training augmentation against the real simulator: the game's layout mirrored about the
+    canvas centre and played by iphyre/pymunk gives the mirrored recording (a bar's θ up to π). Exact up to
+    rounding, which an unstable balance (seesaw) amplifies after about 2 s: compared over ``frames``."""
+    from iphyre.games import PARAS
+
+    actions = [1.0] * len(eliminable_centres(game))
+    ep = play(game, actions)
+    ours = to_trajectories(stack([ep]), torch.float64)
+    monkeypatch.setitem(PARAS, game, _mirrored_spec(PARAS[game]))
+    ep_m = play(game, actions)
+    real = to_trajectories(stack([ep_m]), torch.float64)
+    assert ep.success == ep_m.success and ep.length == ep_m.length
+    turned = mirror(ours, torch.tensor([True]))
+    T = min(frames, int(ours.length))
+    assert torch.allclose(turned.q[:, :T, :, :2], real.q[:, :T, :, :2], atol=0.5 / G.CANVAS)  # 0.5 px
+    assert torch.allclose(turned.qd[:, :T, :, :2], real.qd[:, :T, :, :2], atol=2.0 / G.CANVAS)  # 2 px/s
+    dtheta = (turned.q[:, :T, :, 2] - real.q[:, :T, :, 2]) / ANGLE_SCALE
+    assert (torch.remainder(dtheta + math.pi / 2, math.pi) - math.pi / 2).abs().max() < 0.05  # rad
+    assert torch.allclose(mirror(turned, torch.tensor([True])).q, ours.q, atol=1e-12)  # an involution
+
+
+def test_mirror_augmentation_flips_a_random_half_and_keeps_padding():
+    ep = play("support", [1.0, 0.0])
+    traj = to_trajectories(stack([ep] * 16))
+    out = get_augment("mirror")(traj, torch.Generator().manual_seed(0))
+    flipped = out.q[:, 0, 0, 0] != traj.q[:, 0, 0, 0]
+    assert 0 < int(flipped.sum()) < 16
+    assert (out.q[:, int(ep.length):] == 0).all() and (out.q[~traj.valid[:, None].expand_as(out.q[..., 0])] == 0).all()
+    same = get_augment("mirror")(traj, torch.Generator().manual_seed(0))
+    assert torch.equal(same.q, out.q)

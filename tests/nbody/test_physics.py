@@ -1,6 +1,9 @@
 """The pipeline against known physics: the exact 1/r^2 law, integrated by our solvers, reproduces REBOUND."""
 import numpy as np
+import pytest
 import torch
+
+from nff_vision.core.augment import get_augment, random_rotations
 
 from nff_vision.core.dynamics import LearnedSimulator
 from nff_vision.core.integrate import IntegratorConfig
@@ -68,3 +71,30 @@ def test_branch_computed_once_per_rollout_changes_no_force_or_gradient(nbody_dat
     torch.testing.assert_close(q1, q2)
     for a, b in zip(g1, g2):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
+
+
+def test_rotated_segments_are_still_rebound_trajectories(nbody_data):
+    """The ``rotate`` augmentation keeps physics: the exact law integrated from a rotated start reproduces
+    the rotated REBOUND trajectory, and the rotations differ per segment and per seed."""
+    raw = np.load(nbody_data / "train.npz")
+    traj = load_trajectories(nbody_data / "train.npz", dtype=torch.float64)
+    traj = traj.select(torch.as_tensor(raw["n_bodies"] == 2).nonzero()[:, 0])
+    turned = get_augment("rotate")(traj, torch.Generator().manual_seed(0))
+    assert not torch.allclose(turned.q, traj.q)
+    d = lambda x: (x[:, :, 0] - x[:, :, 1]).norm(dim=-1)  # noqa: E731 - separations are unchanged
+    assert torch.allclose(d(turned.q), d(traj.q), atol=1e-5)
+    sim = LearnedSimulator(NewtonForce(), 3, IntegratorConfig("rk4", 0.01))
+    with torch.no_grad():
+        q, _ = sim.simulate(turned)
+    assert trajectory_metrics(q, turned.q, turned.valid, turned.length)["rmse"].max() < 1e-4
+    again = get_augment("rotate")(traj, torch.Generator().manual_seed(0))
+    other = get_augment("rotate")(traj, torch.Generator().manual_seed(1))
+    assert torch.equal(again.q, turned.q) and not torch.allclose(other.q, turned.q)
+    rot = random_rotations(500, 3, torch.Generator().manual_seed(2))
+    assert torch.allclose(torch.linalg.det(rot), torch.ones(500), atol=1e-5)
+    assert rot.mean(0).abs().max() < 0.1  # Haar: no preferred direction
+
+
+def test_unknown_augmentation_is_named():
+    with pytest.raises(KeyError, match="train.augment='shear' is not a registered augmentation; known: .*rotate"):
+        get_augment("shear")

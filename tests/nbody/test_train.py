@@ -9,9 +9,11 @@ from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.core.metrics import trajectory_metrics
 from nff_vision.core.registry import create_model
 from nff_vision.core.data import segments
+from nff_vision.core.budget import parallel_seconds_per_step
+from nff_vision.core.parallel import launch
 from nff_vision.core.train import TrainConfig, fit
 from nff_vision.domains.nbody.api import ExperimentConfig, backward_plan, evaluate, gradient_plan, newton_field, train
-from nff_vision.domains.nbody.data import load_trajectories
+from nff_vision.domains.nbody.data import load_npz, load_trajectories, save_npz
 
 from .conftest import SMALL_MODEL
 
@@ -66,7 +68,8 @@ def test_gradient_planner_moves_the_rollout_onto_the_target(trained, nbody_data)
 def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
     tr = load_trajectories(nbody_data / "train.npz")
     val = load_trajectories(nbody_data / "val.npz")
-    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1)
+    # with rotated segments: a resumed run must draw the same rotations
+    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1, augment="rotate")
 
     def model():
         torch.manual_seed(0)
@@ -134,3 +137,33 @@ def test_cli_plan_field_and_rollout_write_their_outputs(trained, nbody_data, tmp
     assert main(["nbody", "rollout", "--ckpt", str(trained), "--data", str(nbody_data), "--out", str(roll)]) == 0
     for p in (png, roll):
         assert p.read_bytes()[:4] == b"\x89PNG"
+
+
+def _three_body_only(src, dst):
+    """The split's 3-body trajectories: every segment has the same number of valid entries, so the mean of
+    two ranks' batch means is the full batch's mean and data-parallel gradients equal one process's."""
+    a = load_npz(src)
+    keep = a["n_bodies"] == 3
+    save_npz(dst, {k: (v if k == "dt" else v[keep]) for k, v in a.items()})
+
+
+def test_two_process_training_equals_one_process(nbody_data, tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    for split in ("train", "val"):
+        _three_body_only(nbody_data / f"{split}.npz", data / f"{split}.npz")
+    exp = ExperimentConfig(model_config={**SMALL_MODEL, "hidden": 16},
+                           train=TrainConfig(epochs=2, batch_size=64, lr=1e-3, checkpoint_every=1))
+    launch(1, train, data, tmp_path / "one", exp, False)
+    launch(2, train, data, tmp_path / "two", exp, False)
+    one, two = read_checkpoint(tmp_path / "one" / "model.pt"), read_checkpoint(tmp_path / "two" / "model.pt")
+    for k, a in one["state_dict"].items():
+        assert torch.allclose(a, two["state_dict"][k], atol=1e-5), k
+    assert one["history"]["epoch"] == two["history"]["epoch"] == [1, 2]
+    assert math.isclose(one["history"]["loss"][-1], two["history"]["loss"][-1], rel_tol=1e-4)
+    # the budget / bench timer runs a step the way fit does in a group
+    tr = load_trajectories(data / "train.npz")
+    sec = parallel_seconds_per_step(2, create_model("nbody_nff", exp.model_config), tr, exp.train, steps=1)
+    assert 0 < sec < math.inf
+    with pytest.raises(ValueError, match="--procs must be >= 1"):
+        launch(0, train, data, tmp_path / "zero", exp, False)

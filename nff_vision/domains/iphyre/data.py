@@ -28,9 +28,12 @@ from __future__ import annotations
 
 import os
 
+import dataclasses
+
 import numpy as np
 import torch
 
+from ...core.augment import register_augment
 from ...core.data import Trajectories
 from ...io import DataFileError, check_arrays, read_npz, write_npz
 from . import games as G
@@ -124,3 +127,27 @@ def to_trajectories(a: dict[str, np.ndarray], dtype: torch.dtype = torch.float32
 
 def load_trajectories(path: str | os.PathLike, dtype: torch.dtype = torch.float32) -> Trajectories:
     return to_trajectories(load(path), dtype)
+
+
+MIRROR = torch.tensor([-1.0, 1.0, -1.0])  # (x, y, θ) -> (1 - x, y, -θ); rates (-vx, vy, -ω)
+
+
+@register_augment("mirror")
+def mirror_segments(batch: Trajectories, gen: torch.Generator) -> Trajectories:
+    """Half of the segments (drawn at random) mirrored about the canvas's vertical centre line.
+
+    Gravity points down and pymunk's contacts, springs and joints have no handedness, so the mirrored play is
+    one the simulator would produce from the mirrored layout (checked against pymunk in the tests; a bar's
+    angle θ and θ + π are the same capsule). Not in the paper.
+    """
+    return mirror(batch, torch.rand(len(batch), generator=gen) < 0.5)
+
+
+def mirror(traj: Trajectories, flip: torch.Tensor) -> Trajectories:
+    """``traj`` with the trajectories where ``flip`` ``[S]`` is True mirrored: x -> 1 - x, θ -> -θ."""
+    sign = torch.where(flip[:, None], MIRROR, torch.ones(3)).to(traj.q)[:, None, None, :]  # [S, 1, 1, 3]
+    q = traj.q * sign
+    frames = torch.arange(q.shape[1], device=q.device)[None, :] < traj.length[:, None].to(q.device)  # [S, T]
+    real = flip[:, None, None].to(q.device) & frames[:, :, None] & traj.valid[:, None, :]  # padding stays 0
+    q[..., 0] += real.to(q.dtype)  # -x -> 1 - x: the canvas is 1 wide in canvas units
+    return dataclasses.replace(traj, q=q, qd=traj.qd * sign)

@@ -6,6 +6,8 @@ import dataclasses
 import torch
 from torch import nn
 
+from ...core.augment import random_rotations, register_augment
+from ...core.data import Trajectories
 from ...core.dynamics import LearnedSimulator
 from ...core.force_field import DeepONetField, PairMLPField, gather_pairs, rows
 from ...core.integrate import IntegratorConfig
@@ -18,9 +20,9 @@ class NBodyNFFConfig:
 
     hidden: int = 256
     # linear layers per network: the official implementation's "3-layer MLP" is Linear(in, H) + 3 x [ReLU,
-    # Linear(H, H)] (397k parameters in all), so 4 here. The shipped checkpoint (models/nbody/config.json)
-    # still has 3: at 100 epochs 4 is far ahead, but a 700-epoch 4-layer run overfits (validation loss rises
-    # from epoch 50) and beats it on two of three settings only (docs/RESULTS.md, "network depth").
+    # Linear(H, H)] (397k parameters in all), so 4 here. Trained 700 epochs without augmentation it overfits
+    # (validation loss rises from epoch 50); with rotated segments (train.augment=rotate) it does not, and
+    # that is the shipped checkpoint (docs/RESULTS.md, "rotation augmentation").
     layers: int = 4
     newton3: bool = False  # antisymmetric pair forces (momentum conserved); not in the paper
     operator: str = "deeponet"  # "mlp" = the paper's "w/o NOL" ablation (one MLP per pair, no branch x trunk)
@@ -108,3 +110,15 @@ class NewtonForce(nn.Module):
         r = d.norm(dim=-1, keepdim=True).clamp(min=1e-12)
         mask = interaction_mask(ctx["movable"] > 0)[..., None]
         return (m[:, :, None, None] * m[:, None, :, None] * d / r ** 3 * mask).sum(2)
+
+
+@register_augment("rotate")
+def rotate_segments(batch: Trajectories, gen: torch.Generator) -> Trajectories:
+    """Each segment turned by its own random rotation (Haar on SO(3)); masses unchanged.
+
+    Gravity is isotropic, so a rotated trajectory is as real as the one REBOUND produced: the field sees
+    every direction of every separation instead of the planes of 200 orbits (not in the paper).
+    """
+    rot = random_rotations(len(batch), 3, gen).to(batch.q)  # [S, 3, 3]
+    turn = lambda x: torch.einsum("sij,stnj->stni", rot, x)  # noqa: E731
+    return dataclasses.replace(batch, q=turn(batch.q), qd=turn(batch.qd))
