@@ -129,6 +129,13 @@ def test_cli_plan_field_and_rollout_write_their_outputs(trained, nbody_data, tmp
                  "--json", str(plan_json)]) == 0
     plan = json.loads(plan_json.read_text())
     assert plan["within"]["n"] == 5 and plan["within"]["mse"] >= 0 and plan["cross"]["method"] == "backward"
+    # a finer test-time step for the backward integration: a different, still finite, recovery
+    assert main(["nbody", "plan", "--ckpt", str(trained), "--data", str(nbody_data), "--n", "5",
+                 "--integrator", "verlet:0.02", "--json", str(plan_json)]) == 0
+    fine = json.loads(plan_json.read_text())
+    assert fine["within"]["mse"] != plan["within"]["mse"] and math.isfinite(fine["within"]["mse"])
+    with pytest.raises(SystemExit, match="form METHOD"):
+        main(["nbody", "plan", "--ckpt", str(trained), "--data", str(nbody_data), "--integrator", "verlet:fast"])
     png = tmp_path / "field.png"
     assert main(["nbody", "field", "--ckpt", str(trained), "--out", str(png)]) == 0
     field = json.loads((tmp_path / "field.json").read_text())
