@@ -1,6 +1,7 @@
 """I-PHYRE speed, measured in one run: training segments/s of the shipped config, the same step with every
 object pair through the DeepONet (the official implementation evaluates all pairs and gates the force by
-contact afterwards; here: a contact margin wider than the canvas), the trainer's whole step in one process
+contact afterwards; here: a contact margin wider than the canvas), the same step under other integrators
+(``--integrators``: the paper's Euler 0.005 s beside the shipped one), the trainer's whole step in one process
 (all threads, one thread) and data-parallel over ``--procs`` processes, and planning rollouts per second.
 
     .venv/bin/python scripts/bench_iphyre.py [--data data/generated/iphyre] [--json out/bench_iphyre.json]
@@ -18,7 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from nff_vision.config import to_dict
 from nff_vision.core import create_model, segments
+from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.core.budget import parallel_seconds_per_step, seconds_per_step
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.iphyre import plan as P
@@ -48,8 +51,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--game", default="noisy_hinder")
     ap.add_argument("--procs", type=int, default=2, help="processes of the data-parallel measurement")
+    ap.add_argument("--integrators", default="euler:0.005,euler:0.01,verlet:0.02,verlet:0.05",
+                    help="METHOD:STEP list timed on the same batch and weights (the first is the reference)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
+    integrators = [IntegratorConfig.parse(s) for s in a.integrators.split(",") if s]
     exp = load_experiment(a.config)
     tr = load_trajectories(f"{a.data}/train.npz")
     segs = segments(tr, exp.train.segment, exp.train.segment_stride)
@@ -64,9 +70,21 @@ def main() -> None:
     t_ours = step_time(ours, batch, exp.train, a.repeats)
     t_dense = step_time(dense, batch, exp.train, a.repeats)
     per_epoch = t_ours * len(segs) / len(batch)
-    res = {"segments_per_epoch": len(segs), "batch": len(batch), "train_step_s": t_ours,
+    shipped = exp.model_config["integrator"]
+    res = {"integrator": f"{shipped['method']}:{shipped['step_size']:g}", "segments_per_epoch": len(segs),
+           "batch": len(batch), "train_step_s": t_ours,
            "train_segments_per_s": len(batch) / t_ours, "all_pairs_step_s": t_dense,
            "speedup_vs_all_pairs": t_dense / t_ours, "epoch_s": per_epoch, "paper_3000_epochs_h": 3000 * per_epoch / 3600}
+    ref = None
+    for integ in integrators:  # the same batch and weights, only the integrator differs
+        spec = f"{integ.method}:{integ.step_size:g}"
+        alt = create_model(exp.model, {**exp.model_config, "integrator": to_dict(integ)})
+        alt.load_state_dict(ours.state_dict())
+        t = step_time(alt, batch, exp.train, a.repeats)
+        ref = t if ref is None else ref
+        res[f"train_step_s[{spec}]"] = t
+        res[f"speedup_vs_first[{spec}]"] = ref / t
+        res[f"paper_3000_epochs_h[{spec}]"] = 3000 * t * len(segs) / len(batch) / 3600
     # the trainer's whole step (Adam included), one process with all threads / one thread / data parallel
     threads, steps = torch.get_num_threads(), math.ceil(len(segs) / exp.train.batch_size)  # steps per epoch
     rates = {f"1 process, {threads} threads": seconds_per_step(ours, tr, exp.train, a.repeats, dynamic_loss)}
@@ -86,7 +104,7 @@ def main() -> None:
     P.score(ours, scene, a.game, cands)
     res["plan_500_candidates_s"] = time.perf_counter() - t0
     for k, v in res.items():
-        print(f"{k:<28} {v:.4g}" if isinstance(v, float) else f"{k:<28} {v}")
+        print(f"{k:<44} {v:.4g}" if isinstance(v, float) else f"{k:<44} {v}")
     if a.json:
         write_json(a.json, res)
 

@@ -54,20 +54,6 @@ def timed(fn, reps: int) -> float:
     return (time.perf_counter() - t0) / reps
 
 
-def train_step_time(model, segs, cfg, reps):
-    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
-    gen = torch.Generator().manual_seed(0)
-
-    def step():
-        batch = segs.select(torch.randperm(len(segs), generator=gen)[: cfg.batch_size])
-        loss = segment_loss(model, batch, cfg)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    return timed(step, reps)
-
-
 def main() -> None:
     configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
@@ -89,7 +75,7 @@ def main() -> None:
                 "verlet-fp32": ("verlet 0.1, fp32", "verlet", 0.1, False),
                 "rk4-bf16": ("rk4 0.1, bf16", "rk4", 0.1, True),
                 "euler-bf16": ("euler 1e-3 (paper), bf16", "euler", 1e-3, True)}
-    print("\ntraining (forward + backward + Adam):")
+    print("\ntraining (forward + backward + Adam; median step, core.budget.seconds_per_step as below):")
     for key in a.settings.split(","):
         if key not in settings:
             raise SystemExit(f"--settings: unknown {key!r}; choose from {','.join(settings)}")
@@ -98,7 +84,7 @@ def main() -> None:
         model = create_model("nbody_nff", {"integrator": {"method": method, "step_size": h}})
         cfg = TrainConfig(batch_size=a.batch, autocast_bf16=bf16)
         reps = a.reps if h >= 0.01 else 1
-        sec = train_step_time(model, segs, cfg, reps)
+        sec = seconds_per_step(model, train, cfg, reps)
         rate = cfg.batch_size / sec
         res[f"train_segments_per_s[{name}]"] = rate
         epoch = len(segs) / rate

@@ -1,7 +1,9 @@
 """PHYRE model cost, as ratios measured in one run: sparse vs dense mask encoder on real PHYRE masks, and
 scoring K candidate actions of a task the way ``nff phyre plan`` does (placement, batched NFF rollout,
 analytic scorer, classifier), stage by stage, against the real simulator's ``simulate_action`` with images
-for the same actions.
+for the same actions. ``--integrators`` also times the NFF rollout under test-time integrators other than the
+checkpoint's, with how far their predicted centres move from the checkpoint integrator's (accuracy against
+the real simulator: ``nff phyre evaluate --integrator``).
 
     .venv/bin/python scripts/bench_phyre_model.py --data data/generated/phyre/ball_cross_template_fold1
 """
@@ -14,12 +16,13 @@ import numpy as np
 import torch
 
 from nff_vision.core.checkpoint import load_model
+from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.core.registry import create_model
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import PhyreDataset, action_cache
 from nff_vision.domains.phyre.api import predict_states
 from nff_vision.domains.phyre.goal import goal_gap, goal_score
-from nff_vision.domains.phyre.states import BankBuilder, candidate_states, shard_states
+from nff_vision.domains.phyre.states import STATIC_COLORS, BankBuilder, candidate_states, shard_states
 from nff_vision.vision.encoder import MaskEncoder
 from nff_vision.runtime import configure
 
@@ -42,7 +45,10 @@ def main() -> None:
     p.add_argument("--ckpt", default=None, help="a trained NFF checkpoint (default: a fresh model; same cost)")
     p.add_argument("--classifier", default=None, help="a trained classifier (default: a fresh one; same cost)")
     p.add_argument("--tasks", default="00000:001,00013:011", help="tasks whose candidates are scored")
+    p.add_argument("--integrators", default="verlet:0.05",
+                   help="comma-separated METHOD:STEP test-time integrators timed beside the checkpoint's ('' = none)")
     args = p.parse_args()
+    alternatives = [IntegratorConfig.parse(x) for x in args.integrators.split(",") if x]
     torch.manual_seed(0)
     ds = PhyreDataset(args.data)
     bank = BankBuilder()
@@ -62,10 +68,10 @@ def main() -> None:
     with PhyreWorker() as w:
         cache = action_cache(w)[: args.candidates]
         for task in args.tasks.split(","):
-            score_one_task(w, model, clf, task, cache)
+            score_one_task(w, model, clf, task, cache, alternatives)
 
 
-def score_one_task(w, model, clf, task: str, cache: np.ndarray) -> None:
+def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=()) -> None:
     """Every stage of scoring the candidates of one task (as ``nff phyre plan`` does) against the real
     simulator's ``simulate_action`` with images for the same candidates."""
     K = len(cache)
@@ -103,6 +109,19 @@ def score_one_task(w, model, clf, task: str, cache: np.ndarray) -> None:
           f"({int((roll.statuses != 0).sum())} valid)")
     print(f"  NFF rollout / simulator = {t_nff / t_sim:.1f}x; all scoring (both scorers) / simulator = "
           f"{total / t_sim:.1f}x   (target: <= 3x)")
+    own = model.integrator
+    for integ in alternatives:  # the same weights and candidates, another test-time integrator
+        model.integrator = integ
+        t0 = time.perf_counter()
+        alt = predict_states(model, st, bank, 17, batch=500, allow_nonfinite=True)
+        t_alt = time.perf_counter() - t0
+        dyn = ~np.isin(st["color"], STATIC_COLORS)  # [K, N] objects that move
+        gap = np.linalg.norm(alt["com"] - pred["com"], axis=-1)[:, -1]  # [K, N] px at the last frame
+        moved = gap[alt["finite"][:, None] & dyn].mean()
+        print(f"  NFF rollout with {integ.method} {integ.step_size} s: {per(t_alt):6.2f} ms / candidate, "
+              f"{t_nff / t_alt:.2f}x faster than {own.method} {own.step_size} s; {t_alt / t_sim:.1f}x the simulator; "
+              f"all scoring {(total - t_nff + t_alt) / t_sim:.1f}x; final centres of moving objects moved {moved:.1f} px on average")
+    model.integrator = own
 
 if __name__ == "__main__":
     main()

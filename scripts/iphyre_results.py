@@ -6,7 +6,8 @@ Keeps the JSON under out/results/iphyre/ and rewrites the text between ``<!-- ip
 ``<!-- iphyre:end -->`` of docs/RESULTS.md, and models/iphyre/README.md.
 
     python scripts/iphyre_results.py --ckpt models/iphyre/nff.pt --plan runs/iphyre_plan \
-        --train-log runs/iphyre_train.log --plan-log runs/iphyre_plan.log
+        --train-log runs/iphyre_train.log --plan-log runs/iphyre_plan.log \
+        --train-cmd "nff iphyre train --config models/iphyre/config.json --out runs/iphyre" --train-where "one thread"
 """
 from __future__ import annotations
 
@@ -60,38 +61,59 @@ def plan_table(plan: dict) -> str:
     return "\n".join(rows)
 
 
-def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p) -> str:
+def integrator(mc: dict) -> str:
+    names = {"euler": "Euler", "verlet": "velocity Verlet", "rk4": "RK4", "midpoint": "midpoint", "heun3": "Heun3"}
+    return f"{names.get(mc['integrator']['method'], mc['integrator']['method'])} at {mc['integrator']['step_size']:g} s"
+
+
+def augmentation(tc: dict) -> str:
+    return {"": "no augmentation", "mirror": "mirrored left–right on a random half of each batch (`train.augment=mirror`)"
+            }.get(tc.get("augment", ""), f"augmentation `{tc.get('augment')}`")
+
+
+def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") -> str:
+    from nff_vision.domains.iphyre import forces as F
+
     tc, meta, hist = ck["train_config"], ck["meta"], ck["history"]
     wall = meta.get("wall_s", hist["wall_s"][-1]) / 60
     epochs = hist["epoch"][-1] if hist["epoch"] else 0
     today = datetime.date.today().isoformat()
     lines = [f"Measured {today} on {machine()} (`python scripts/iphyre_results.py --ckpt {args.ckpt} --plan {args.plan}`).", "",
-             f"Training: `nff iphyre train --config models/iphyre/config.json --out runs/iphyre` on the train split "
+             f"Training: `{args.train_cmd}` on the train split "
              f"({meta.get('n_train', '?')} plays: 5 successful + 5 failed per basic game), {epochs} epochs of 6-frame "
              f"segments (every frame transition once per epoch), batch {tc['batch_size']}, lr {tc['lr']} → {tc['lr_min']}, "
-             f"Euler at {ck['model_config']['integrator']['step_size']} s; {wall:.1f} min on 2 CPU cores"
+             f"{integrator(ck['model_config'])}, {augmentation(tc)}; {wall:.1f} min on {args.train_where}"
              + (f", peak memory {rss_t:.2f} GiB" if rss_t else "") + ". Paper: 3000 epochs, Euler 0.005 s.", "",
              "### Prediction (Table 1, I-PHYRE columns)", "",
              f"`nff iphyre evaluate --ckpt {args.ckpt} --json out/results/iphyre/eval.json` — centres of moving objects in "
              "canvas units (px / 600), every play rolled out from its initial scene with its true elimination times, "
-             "over each play's recorded frames (mean ± SEM over plays).", "", eval_table(ev), "",
+             "over each play's recorded frames (mean ± SEM over plays).", "", eval_table(ev), "", bonds, "",
              "### Force responses (Fig. A1)", "",
              f"`nff iphyre forces --ckpt {args.ckpt} --out out/results/iphyre/forces.png`: the ball's acceleration from "
              "the block (canvas units / s², y down; gravity alone is {:.3f}): at contact {:.3f}, 20 px apart {:.3f}; "
              "slope of the impact force against downward speed {:.3g} per px/s; of the spring force against sideways "
-             "displacement {:.3g} per px (pymunk's spring: stiffness 1 px/s² per px = -0.0017 per px here).".format(
+             "displacement {:.3g} per px (pymunk's spring, 20 px rest length, 100 px below the block: {:.3g} per px).".format(
                  forces["gravity"], *(forces["summary"][k] for k in ("support_at_contact", "support_far", "impact_slope",
-                                                                       "spring_slope"))), ""]
+                                                                       "spring_slope")), F.SPRING_SLOPE), ""]
     bench_path = Path(args.out) / "bench.json"
     if bench_path.exists():
         b = json.loads(bench_path.read_text())
+        hours = b["paper_3000_epochs_h"]
         lines += ["### Cost", "",
-                  f"`python scripts/bench_iphyre.py --json {bench_path}` (same machine, nothing else running): a training step "
-                  f"of {b['batch']} segments takes {b['train_step_s']:.2f} s ({b['train_segments_per_s']:.0f} segments/s), "
+                  f"`python scripts/bench_iphyre.py --json {bench_path}` (same machine, nothing else running): with the "
+                  f"shipped integrator ({b.get('integrator', '?')}) a training step of {b['batch']} segments takes "
+                  f"{b['train_step_s']:.2f} s ({b['train_segments_per_s']:.0f} segments/s), "
                   f"{b['speedup_vs_all_pairs']:.2f}× faster than sending every object pair through the DeepONet; an epoch "
                   f"({b['segments_per_epoch']} segments) {b['epoch_s']:.1f} s, so the paper's 3000 epochs would take "
-                  f"{b['paper_3000_epochs_h']:.1f} h — the ≤ 3 h bar is not met. Scoring 500 candidate sequences of "
-                  f"`noisy_hinder` (15 s rollouts) takes {b['plan_500_candidates_s']:.1f} s.", ""]
+                  f"{hours:.1f} h — the ≤ 3 h bar is {'met' if hours <= 3 else 'not met'}. Scoring 500 candidate sequences "
+                  f"of `noisy_hinder` (15 s rollouts) takes {b['plan_500_candidates_s']:.1f} s.", ""]
+        specs = [k[len("train_step_s["):-1] for k in b if k.startswith("train_step_s[")]
+        if specs:
+            lines += ["The same step (same batch and weights) under other integrators, in the same run:", "",
+                      "| integrator | step (s) | speed-up vs the first row | 3000 epochs (h) |", "| --- | --- | --- | --- |"]
+            lines += [f"| {sp} | {b[f'train_step_s[{sp}]']:.2f} | {b[f'speedup_vs_first[{sp}]']:.2f}× | "
+                      f"{b[f'paper_3000_epochs_h[{sp}]']:.1f} |" for sp in specs]
+            lines.append("")
     if plan:
         lines += ["### Interactive planning (Table A5)", "",
                   f"`nff iphyre plan --ckpt {args.ckpt} --trials {plan_cfg['trials']} --candidates {plan_cfg['candidates']} "
@@ -104,6 +126,52 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p) -> str:
     return "\n".join(lines)
 
 
+MOVING_BONDS = ("impulse_spring", "impulse_pendulum")  # the only games whose springs/joints tie two moving bodies
+
+
+def moving_bonds(ckpt: str, data: str) -> dict:
+    """Cross RMSE without the two games whose bonds tie moving bodies, and on those games with and without the
+    bonds' third law (``model.bond_third_law``): rollouts that did not diverge and their RMSE."""
+    import numpy as np
+    import torch
+
+    from nff_vision.core.checkpoint import load_model
+    from nff_vision.domains.iphyre.api import metrics, rollout, stayed
+    from nff_vision.domains.iphyre.data import load, to_trajectories
+
+    a = load(Path(data) / "cross.npz")
+    traj, games = to_trajectories(a), np.asarray(a["game"])
+    res = {}
+    for name, sel in (("other_games", ~np.isin(games, MOVING_BONDS)), ("moving_bonds", np.isin(games, MOVING_BONDS))):
+        sub = traj.select(torch.as_tensor(sel))
+        for law in ((None,) if name == "other_games" else (False, True)):
+            model = load_model(ckpt)
+            if law is not None:
+                model.force.cfg.bond_third_law = law
+            pred = rollout(model, sub)
+            fin = stayed(pred, sub.length)
+            key = name if law is None else f"{name}[third_law={law}]"
+            kept = sub.select(fin)
+            res[key] = {"plays": len(fin), "kept": int(fin.sum()), **(metrics(pred[fin], kept) if fin.any() else {})}
+            res[f"{key}_static"] = metrics(kept.q[:, :1].expand_as(kept.q), kept) if fin.any() else {}
+    return res
+
+
+def bonds_text(mb: dict, law: bool) -> str:
+    o, so = mb["other_games"], mb["other_games_static"]
+    cells = []
+    for flag in (False, True):
+        r = mb[f"moving_bonds[third_law={flag}]"]
+        still = mb[f"moving_bonds[third_law={flag}]_static"]
+        rm = f"RMSE {r['rmse']:.3g} (constant velocity {still['rmse']:.3f})" if r["kept"] else "all diverged"
+        cells.append(f"{'with' if flag else 'without'} the third law {r['kept']}/{r['plays']} not diverged, {rm}")
+    return (f"Cross without `{'`, `'.join(MOVING_BONDS)}` (the only games whose spring or joint ties two moving "
+            f"bodies; training only ties balls to static blocks): {o['kept']}/{o['plays']} not diverged, RMSE "
+            f"{fmt(o, 'rmse')} (constant velocity on the same plays {fmt(so, 'rmse')}). On those two games: "
+            + "; ".join(cells)
+            + f" (`model.bond_third_law`, {'on' if law else 'off'} in this checkpoint).")
+
+
 def card(ev, args, ck, rss_t) -> str:
     tc, meta, hist = ck["train_config"], ck["meta"], ck["history"]
     mc = ck["model_config"]
@@ -111,20 +179,21 @@ def card(ev, args, ck, rss_t) -> str:
     return "\n".join([
         "# Model card: I-PHYRE Neural Force Field (`models/iphyre/nff.pt`)", "",
         f"- **What it is**: `iphyre_nff` — capsule-contact and bond DeepONet (hidden {mc['hidden']}, {mc['layers']} layers "
-        f"each; contact margin {mc['contact_margin'] * 600:.0f} px), Euler at {mc['integrator']['step_size']} s. See "
+        f"each; contact margin {mc['contact_margin'] * 600:.0f} px), {integrator(mc)}. See "
         "`nff_vision/domains/iphyre/model.py`.",
         f"- **Data**: `nff iphyre generate` — {meta.get('n_train', '?')} plays of the 10 basic games (5 successful + 5 failed "
         "each) recorded at 10 fps from the real `iphyre` 0.2.3 games on pymunk 6.11.1; validation 2 + 2 per game.",
-        f"- **Training**: `nff iphyre train --config models/iphyre/config.json` — {hist['epoch'][-1]} epochs, batch "
+        f"- **Training**: `{args.train_cmd}` — {hist['epoch'][-1]} epochs, batch "
         f"{tc['batch_size']} segments, Adam lr {tc['lr']} cosine to {tc['lr_min']}, bf16 matmuls {tc['autocast_bf16']}, "
-        f"seed {tc['seed']}; {meta.get('wall_s', 0) / 60:.1f} min on 2 CPU cores"
+        f"{augmentation(tc)}, seed {tc['seed']}; {meta.get('wall_s', 0) / 60:.1f} min on {args.train_where}"
         + (f", peak memory {rss_t:.2f} GiB" if rss_t else "") + ".",
         f"- **Metrics** (`python scripts/iphyre_results.py`): within RMSE {fmt(w, 'rmse')}, cross RMSE {fmt(c, 'rmse')} "
         "(paper 0.048 / 0.131); constant velocity "
         f"{fmt(ev['within_static'], 'rmse')} / {fmt(ev['cross_static'], 'rmse')}; {c.get('diverged', 0)} cross plays diverged "
         "and are left out of both (see docs/RESULTS.md).",
-        "- **Limits**: trained for a fraction of the paper's 3000 epochs; long rollouts (up to 15 s) accumulate contact "
-        "errors. See docs/RESULTS.md.", ""])
+        f"- **Limits**: trained for {hist['epoch'][-1]} of the paper's 3000 epochs; long rollouts (up to 15 s) accumulate "
+        "contact errors; springs and joints between two moving bodies (`impulse_spring`, `impulse_pendulum`, never "
+        "seen in training) send the rollouts off. See docs/RESULTS.md.", ""])
 
 
 def main() -> None:
@@ -138,6 +207,9 @@ def main() -> None:
     ap.add_argument("--out", default="out/results/iphyre")
     ap.add_argument("--results", default="docs/RESULTS.md")
     ap.add_argument("--card", default="models/iphyre/README.md")
+    ap.add_argument("--train-cmd", default="nff iphyre train --config models/iphyre/config.json --out runs/iphyre",
+                    help="the command that trained --ckpt, quoted in the section and the card")
+    ap.add_argument("--train-where", default="2 CPU cores", help="where it trained, e.g. 'one thread of this machine'")
     args = ap.parse_args()
     from nff_vision.core.checkpoint import load_model
     from nff_vision.domains.iphyre import forces as F
@@ -148,6 +220,8 @@ def main() -> None:
     ck = read_checkpoint(args.ckpt)
     ev = evaluate(args.ckpt, args.data)
     write_json(out / "eval.json", ev)
+    mb = moving_bonds(args.ckpt, args.data)
+    write_json(out / "moving_bonds.json", mb)
     fr = F.responses(load_model(args.ckpt))
     fr["summary"] = F.summary(fr)
     F.plot(fr, str(out / "forces.png"))
@@ -159,7 +233,8 @@ def main() -> None:
         plan = summary(args.plan, PlanConfig(**plan_cfg))
         plan["missing"] = [g for g in PlanConfig(**plan_cfg).game_list() if not (Path(args.plan) / f"{g}.json").exists()]
         write_json(out / "plan.json", plan)
-    block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log))
+    block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log),
+                   bonds_text(mb, ck["model_config"].get("bond_third_law", False)))
     replace_section(args.results, "iphyre", block)
     Path(args.card).write_text(card(ev, args, ck, peak_rss_gib(args.train_log)))
     print(block)

@@ -21,6 +21,23 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
         print(f"wrote {json_path}")
 
 
+def add_integrator_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--integrator", default=None, metavar="METHOD[:STEP]",
+                   help=f"test-time integrator of {what}, replacing the checkpoint's (e.g. verlet:0.05)")
+
+
+def integrator_option(a: argparse.Namespace):
+    """The ``IntegratorConfig`` of ``--integrator``, or None; a bad spec exits naming it."""
+    if not a.integrator:
+        return None
+    from ..core.integrate import IntegratorConfig
+
+    try:
+        return IntegratorConfig.parse(a.integrator)
+    except ValueError as e:
+        raise SystemExit(f"--integrator: {e}") from e
+
+
 def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
                      func: Callable[[argparse.Namespace], None], name: str = "train") -> argparse.ArgumentParser:
     """The ``train`` verb every domain has (and any other model's training verb, ``name``): data and run

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_train_parser, report, run_train
+from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,8 +33,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--data", default="data/nbody")
     pl.add_argument("--method", choices=["backward", "gradient"], default="backward")
     pl.add_argument("--target-frame", type=int, default=50, help="frame of the target state (50 = after 50 steps)")
-    pl.add_argument("--integrator", default=None, metavar="METHOD[:STEP]",
-                    help="replace the checkpoint's integrator at test time, e.g. verlet:0.05")
+    add_integrator_option(pl, "the backward integration and the gradient planner's rollouts")
     pl.add_argument("--n", type=int, default=200)
     pl.add_argument("--iters", type=int, default=100)
     pl.add_argument("--lr", type=float, default=0.1)
@@ -80,16 +79,7 @@ def _evaluate(a: argparse.Namespace) -> None:
 def _plan(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import plan
 
-    integ = None
-    if a.integrator:
-        from ..core.integrate import IntegratorConfig
-
-        name, _, step = a.integrator.partition(":")
-        try:
-            integ = IntegratorConfig(name, float(step)) if step else IntegratorConfig(name)
-        except ValueError as e:
-            raise SystemExit(f"--integrator {a.integrator!r}: {e} (form METHOD[:STEP], e.g. verlet:0.05)") from e
-    report(plan(a.ckpt, a.data, a.target_frame, a.n, a.method, a.iters, a.lr, integrator=integ), a.json,
+    report(plan(a.ckpt, a.data, a.target_frame, a.n, a.method, a.iters, a.lr, integrator=integrator_option(a)), a.json,
            ("mse", "wall_s"))
 
 

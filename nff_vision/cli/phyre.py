@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from .common import add_train_parser, run_train
+from .common import add_integrator_option, add_train_parser, integrator_option, run_train
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -61,6 +61,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--json", default=None)
     e.add_argument("--held-out", action="store_true",
                    help="only the tasks the checkpoint's training held out (within-template test)")
+    add_integrator_option(e, "the rollouts")
     e.set_defaults(func=_evaluate)
 
     r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
@@ -168,7 +169,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import evaluate
     from ..io import write_json
 
-    res = evaluate(args.ckpt, args.data, held_out=args.held_out)
+    res = evaluate(args.ckpt, args.data, held_out=args.held_out, integrator=integrator_option(args))
     print(f"{res['rollouts']} rollouts; per frame (model | nothing moves):")
     for t, (ce, cs, i, i0, dv) in enumerate(zip(res["center_err_median"], res["center_err_static_median"],
                                                 res["iou"], res["iou_static"], res["diverged"])):

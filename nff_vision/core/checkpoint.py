@@ -41,11 +41,18 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     return ckpt
 
 
-def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> nn.Module:
-    """Rebuilds a model from its checkpoint alone (config inside), in eval mode."""
+def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", integrator: Any = None) -> nn.Module:
+    """Rebuilds a model from its checkpoint alone (config inside), in eval mode.
+
+    ``integrator`` (an ``IntegratorConfig``) replaces the checkpoint's at test time, e.g. a coarser step for
+    cheaper rollouts or a finer one for backward integration; a model without one refuses by name."""
     import nff_vision.domains  # noqa: F401 - registers every model
 
     ckpt = read_checkpoint(path)
     model = create_model(ckpt["model_name"], ckpt["model_config"])
     model.load_state_dict(ckpt["state_dict"])
+    if integrator is not None:
+        if not hasattr(model, "integrator"):
+            raise ValueError(f"{path}: {type(model).__name__} is a discrete transition model; it has no integrator")
+        model.integrator = integrator
     return model.to(device).eval()

@@ -53,6 +53,15 @@ class IntegratorConfig:
         if self.method != "adaptive" and not self.step_size > 0:
             raise ValueError(f"integrator step_size must be > 0, got {self.step_size}")
 
+    @classmethod
+    def parse(cls, spec: str) -> "IntegratorConfig":
+        """``"METHOD[:STEP]"``, e.g. ``"verlet:0.02"`` or ``"adaptive"``; a bad spec is named in the error."""
+        name, _, step = spec.partition(":")
+        try:
+            return cls(name, float(step)) if step else cls(name)
+        except ValueError as e:
+            raise ValueError(f"integrator {spec!r}: {e} (form METHOD[:STEP], e.g. verlet:0.05)") from e
+
 
 def check_method(method: str) -> None:
     if method not in METHODS:

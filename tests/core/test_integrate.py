@@ -76,3 +76,12 @@ def test_bad_arguments_are_named():
         odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), torch.tensor([0.0, 1.0, 0.5]), "euler", 0.1)
     with pytest.raises(ValueError, match="step_size"):
         odeint(oscillator, (torch.tensor(1.0), torch.tensor(0.0)), torch.tensor([0.0, 1.0]), "rk4")
+
+
+def test_integrator_specs_parse_and_bad_ones_are_named():
+    assert IntegratorConfig.parse("verlet:0.02") == IntegratorConfig("verlet", 0.02)
+    assert IntegratorConfig.parse("adaptive").method == "adaptive"
+    with pytest.raises(ValueError, match="'verlet:fast'.*form METHOD"):
+        IntegratorConfig.parse("verlet:fast")
+    with pytest.raises(ValueError, match="'rk5:0.1'.*unknown integration method"):
+        IntegratorConfig.parse("rk5:0.1")

@@ -42,3 +42,17 @@ def test_compact_drops_only_slots_that_are_padding_everywhere():
     assert torch.equal(small.valid, valid[:, :3])
     assert traj.select(torch.tensor([1])).compact().q.shape[2] == 3
     assert small.compact() is small
+
+
+def test_load_model_replaces_the_integrator_at_test_time_or_refuses_by_name(tmp_path):
+    from nff_vision.core.checkpoint import load_model, save_checkpoint
+    from nff_vision.core.integrate import IntegratorConfig
+    from nff_vision.core.registry import create_model
+
+    nff = create_model("nbody_nff", {"integrator": {"method": "euler", "step_size": 0.001}})
+    save_checkpoint(tmp_path / "nff.pt", nff)
+    assert load_model(tmp_path / "nff.pt").integrator == IntegratorConfig("euler", 0.001)
+    assert load_model(tmp_path / "nff.pt", integrator=IntegratorConfig.parse("verlet:0.05")).integrator.method == "verlet"
+    save_checkpoint(tmp_path / "in.pt", create_model("interaction_network", {}))
+    with pytest.raises(ValueError, match="in.pt: .*discrete transition model"):
+        load_model(tmp_path / "in.pt", integrator=IntegratorConfig("rk4", 0.1))

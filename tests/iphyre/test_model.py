@@ -75,3 +75,30 @@ def test_force_probes_run_on_an_untrained_model(tmp_path):
     assert abs(far) < 1e-6
     forces.plot(res, str(tmp_path / "f.png"))
     assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_a_bond_between_two_moving_bodies_pulls_both_equally_and_oppositely():
+    m = model()
+    q, qd, ctx = forces.scene(torch.tensor([[300.0, 150.0], [420.0, 120.0]]), torch.zeros(2),
+                              torch.tensor([[30.0, -10.0], [0.0, 40.0]]), spring=True)  # 150+ px apart: no contact
+    g = m.force.gravity.item() * torch.tensor([0.0, 1.0, 0.0])
+    with torch.no_grad():
+        anchored_plain = m.force(q, qd, ctx)  # the block is static: the spring acts on the ball only
+        m.force.cfg.bond_third_law = True
+        anchored = m.force(q, qd, ctx)
+        free = {**ctx, "dynamic": torch.ones(2, 2), "movable": torch.ones(2, 2)}
+        both = m.force(q, qd, free)
+    assert torch.equal(anchored, anchored_plain)  # training plays (static anchors) are untouched
+    pull = both - g  # the bond's share; equal masses, so accelerations are equal and opposite
+    assert pull[:, :, :2].abs().max() > 1e-4
+    assert torch.allclose(pull[:, 0, :2], -pull[:, 1, :2], atol=1e-6)
+
+
+def test_a_rollout_counts_as_diverged_only_within_its_recorded_frames():
+    from nff_vision.domains.iphyre.api import FAR, stayed
+
+    pred = torch.full((4, 5, 2, 3), 0.5)
+    pred[1, 3, 0, 0] = 0.5 + FAR  # blown up at frame 3, inside its 5 recorded frames
+    pred[2, 4, 1, 1] = float("nan")  # NaN anywhere
+    pred[3, 4, 0, 1] = 0.5 + 2 * FAR  # blown up after its 3 recorded frames (a ball falling on): kept
+    assert stayed(pred, torch.tensor([5, 5, 5, 3])).tolist() == [True, False, False, True]

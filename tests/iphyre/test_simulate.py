@@ -68,9 +68,18 @@ def test_free_fall_follows_gravity_and_velocities_match_positions():
 
 
 def test_bonds_come_from_the_game():
-    assert play("pendulum", [0.0, 0.0]).bond[5, 6] == JOINT
+    pend = play("pendulum", [0.0, 0.0])
+    assert pend.bond[5, 6] == JOINT
     ep = play("multi_ball_spring", np.zeros(4))
     assert ep.bond[6, 8] == ep.bond[8, 6] == SPRING and ep.bond[5, 9] == SPRING
+    # rest lengths from pymunk: a pin joint keeps the distance it was made at; iphyre's springs rest at 20 px,
+    # far shorter than they start (so they pull from the first frame)
+    np.testing.assert_allclose(pend.bond_rest[5, 6], np.linalg.norm(pend.pos[0, 5] - pend.pos[0, 6]), rtol=1e-5)
+    # the joint holds: the pendulum's centre distance stays the joint's distance while it swings
+    d = np.linalg.norm(pend.pos[:pend.length, 5] - pend.pos[:pend.length, 6], axis=-1)
+    np.testing.assert_allclose(d, pend.bond_rest[5, 6], rtol=0.01)
+    assert ep.bond_rest[6, 8] == ep.bond_rest[8, 6] == 20.0 and (ep.bond_rest[ep.bond == 0] == 0).all()
+    assert np.linalg.norm(ep.pos[0, 6] - ep.pos[0, 8]) > 4 * 20.0
 
 
 def test_invalid_actions_are_refused_by_value():
@@ -96,6 +105,12 @@ def test_file_round_trip_and_clear_errors(tmp_path):
     with pytest.raises(DataFileError, match="'vel' contains NaN"):
         save(tmp_path / "y.npz", nan)
     assert not (tmp_path / "y.npz").exists()
+    loose = dict(a, bond_rest=np.zeros_like(a["bond_rest"]))  # a pendulum's joint without its distance
+    with pytest.raises(DataFileError, match="'bond_rest' must be > 0 wherever 'bond'"):
+        save(tmp_path / "y.npz", loose)
+    old = {k: v for k, v in a.items() if k != "bond_rest"}  # a file written before rest lengths were recorded
+    with pytest.raises(DataFileError, match="bond_rest"):
+        save(tmp_path / "y.npz", old)
     (tmp_path / "z.npz").write_bytes(b"garbage")
     with pytest.raises(DataFileError, match="z.npz"):
         load(tmp_path / "z.npz")
@@ -109,6 +124,7 @@ def test_core_view_units_and_segment_times():
     segs = segments(traj, 6, 5)
     assert torch.allclose(segs.ctx["t0"], torch.arange(len(segs)) * 0.5)  # windows start 5 frames apart
     assert traj.compact().ctx["bond"].shape[1:] == (ep.n_objects, ep.n_objects)
+    assert torch.allclose(traj.ctx["bond_length"][0, 5, 6] * G.CANVAS, torch.tensor(float(ep.bond_rest[5, 6])))
 
 
 def _mirrored_spec(spec: dict) -> dict:

@@ -81,6 +81,18 @@ def rollout(model: torch.nn.Module, traj: Trajectories, frames: int | None = Non
     return torch.cat(out)
 
 
+FAR = 10.0  # canvas widths: no object gets there within a play's recorded frames (a recording ends when
+# something leaves the canvas), so a predicted centre this far off the canvas is a rollout blown up
+
+
+def stayed(pred: torch.Tensor, length: torch.Tensor) -> torch.Tensor:
+    """``[S]`` True where a rollout ``pred`` ``[S, T, N, 3]`` is finite and, within each play's ``length``
+    ``[S]`` recorded frames, no centre is ``FAR`` canvas widths or more off the canvas's centre."""
+    frames = torch.arange(pred.shape[1], device=pred.device)[None, :] < length[:, None].to(pred.device)  # [S, T]
+    off = (pred[..., :2] - 0.5).abs().amax((-1, -2)).nan_to_num(0.0)  # [S, T]
+    return torch.isfinite(pred).flatten(1).all(1) & ~((off >= FAR) & frames).any(1)
+
+
 def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
     """Table 1 metrics on the centres (canvas units) of moving objects, each trajectory's own length; plus
     the RMSE of moving bars' orientations (rad, unwrapped, never clipped)."""
@@ -101,8 +113,8 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
     """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
     times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest).
 
-    Plays whose rollout diverged (NaN or inf) are counted and named (``diverged``, ``diverged_plays``) and
-    left out of both rows, so that the two rows cover the same plays.
+    Plays whose rollout diverged (NaN, inf, or a centre ``FAR`` canvas widths off) are counted and named
+    (``diverged``, ``diverged_plays``) and left out of both rows, so that the two rows cover the same plays.
     """
     from ...core.checkpoint import load_model
 
@@ -117,9 +129,9 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         t0 = time.perf_counter()
         pred = rollout(model, traj)
         wall = time.perf_counter() - t0
-        finite = torch.isfinite(pred).flatten(1).all(1)
+        finite = stayed(pred, traj.length)
         if not finite.any():
-            raise FloatingPointError(f"{path}: every rollout of the model contains NaN or inf")
+            raise FloatingPointError(f"{path}: every rollout of the model diverged (NaN, inf or {FAR} canvases off)")
         diverged = [f"{g}#{i}" for i, g in enumerate(arrays["game"]) if not finite[i]]
         if diverged:  # reported, and both rows below cover the same finite plays
             pred, traj = pred[finite], traj.select(finite)

@@ -16,6 +16,7 @@ eliminable    [S, N] bool        a grey block the player may remove
 dynamic       [S, N] bool        moves under physics (static otherwise)
 elim_time     [S, N] f           when the object was removed, s (inf: never)
 bond          [S, N, N] int8     1 pin joint, 2 damped spring between two objects (symmetric)
+bond_rest     [S, N, N] f        px: a joint's distance, a spring's rest length, from pymunk (symmetric)
 n_objects     [S] int            real objects (they come first)
 length        [S] int            recorded frames (ends when something leaves the canvas, see simulate)
 success       [S] bool           every red ball left through the bottom within 15 s (the game's label)
@@ -40,7 +41,7 @@ from . import games as G
 from .simulate import Episode
 
 FIELDS = ("pos", "angle", "vel", "omega", "half_length", "radius", "ball", "eliminable", "dynamic", "elim_time",
-          "bond", "n_objects", "length", "success", "actions", "game", "dt")
+          "bond", "bond_rest", "n_objects", "length", "success", "actions", "game", "dt")
 ANGLE_SCALE = 0.1  # the model's angle coordinate is 0.1 θ (rad), so a bar's rotation weighs like its motion
 
 
@@ -52,7 +53,8 @@ def stack(episodes: list[Episode], n_max: int = G.MAX_OBJECTS, frames: int = 150
          "half_length": np.zeros((S, n_max), np.float32), "radius": np.zeros((S, n_max), np.float32),
          "ball": np.zeros((S, n_max), bool), "eliminable": np.zeros((S, n_max), bool),
          "dynamic": np.zeros((S, n_max), bool), "elim_time": np.full((S, n_max), np.inf, np.float32),
-         "bond": np.zeros((S, n_max, n_max), np.int8), "n_objects": np.zeros(S, np.int64),
+         "bond": np.zeros((S, n_max, n_max), np.int8), "bond_rest": np.zeros((S, n_max, n_max), np.float32),
+         "n_objects": np.zeros(S, np.int64),
          "length": np.zeros(S, np.int64), "success": np.zeros(S, bool),
          "actions": np.zeros((S, G.MAX_ELIMINABLE), np.float32), "game": np.array([e.game for e in episodes]),
          "dt": np.float32(1.0 / G.FPS_OUT)}
@@ -63,6 +65,7 @@ def stack(episodes: list[Episode], n_max: int = G.MAX_OBJECTS, frames: int = 150
         for k in ("half_length", "radius", "ball", "eliminable", "dynamic", "elim_time"):
             a[k][i, :n] = getattr(e, k)
         a["bond"][i, :n, :n] = e.bond
+        a["bond_rest"][i, :n, :n] = e.bond_rest
         a["n_objects"][i], a["length"][i], a["success"][i] = n, L, e.success
         a["actions"][i, :len(e.actions)] = e.actions
     return a
@@ -87,18 +90,21 @@ def validate(a: dict[str, np.ndarray], where: str) -> None:
     S, T, N, _ = a["pos"].shape
     shapes = {"angle": (S, T, N), "vel": (S, T, N, 2), "omega": (S, T, N), "half_length": (S, N), "radius": (S, N),
               "ball": (S, N), "eliminable": (S, N), "dynamic": (S, N), "elim_time": (S, N), "bond": (S, N, N),
-              "n_objects": (S,), "length": (S,), "success": (S,), "actions": (S, G.MAX_ELIMINABLE), "game": (S,),
+              "bond_rest": (S, N, N), "n_objects": (S,), "length": (S,), "success": (S,), "actions": (S, G.MAX_ELIMINABLE), "game": (S,),
               "dt": ()}
     check_arrays(a, where, "an I-PHYRE file", FIELDS, shapes,
-                 ("pos", "angle", "vel", "omega", "half_length", "radius", "actions", "dt"))
+                 ("pos", "angle", "vel", "omega", "half_length", "radius", "actions", "dt", "bond_rest"))
     if np.isnan(a["elim_time"]).any():
         raise DataFileError(f"{where}: field 'elim_time' contains NaN (use inf for never)")
     if ((a["n_objects"] < 1) | (a["n_objects"] > N)).any():
         raise DataFileError(f"{where}: field 'n_objects' must lie in [1, {N}]")
     if ((a["length"] < 2) | (a["length"] > T)).any():
         raise DataFileError(f"{where}: field 'length' must lie in [2, {T}]")
-    if not np.array_equal(a["bond"], a["bond"].transpose(0, 2, 1)):
-        raise DataFileError(f"{where}: field 'bond' must be symmetric")
+    for k in ("bond", "bond_rest"):
+        if not np.array_equal(a[k], a[k].transpose(0, 2, 1)):
+            raise DataFileError(f"{where}: field {k!r} must be symmetric")
+    if ((a["bond"] > 0) & ~(a["bond_rest"] > 0)).any():
+        raise DataFileError(f"{where}: field 'bond_rest' must be > 0 wherever 'bond' is set")
     if not float(a["dt"]) > 0:
         raise DataFileError(f"{where}: field 'dt' must be > 0")
 
@@ -107,8 +113,9 @@ def to_trajectories(a: dict[str, np.ndarray], dtype: torch.dtype = torch.float32
     """Core view: ``q = (x, y, 0.1 θ)`` in canvas units (px / 600), ``qd`` their rates.
 
     ``ctx`` (per trajectory): ``half_length``, ``radius`` (canvas units), ``ball``, ``dynamic``,
-    ``elim_time`` [S, N]; ``bond`` and ``bond_length`` (centre distance at frame 0) [S, N, N]; ``movable`` [S, N]; ``t0`` [S], the time of frame 0 (segments
-    shift it, so eliminations stay at their absolute times); ``traj_id`` [S].
+    ``elim_time`` [S, N]; ``bond`` and ``bond_length`` (``bond_rest`` in canvas units) [S, N, N]; ``movable``
+    [S, N]; ``t0`` [S], the time of frame 0 (segments shift it, so eliminations stay at their absolute times);
+    ``traj_id`` [S].
     """
     S, T, N, _ = a["pos"].shape
     valid = torch.arange(N)[None, :] < torch.as_tensor(a["n_objects"])[:, None]
@@ -120,7 +127,7 @@ def to_trajectories(a: dict[str, np.ndarray], dtype: torch.dtype = torch.float32
            "ball": t(a["ball"]), "dynamic": dynamic.to(dtype), "movable": dynamic.to(dtype),
            "elim_time": t(np.where(valid.numpy(), a["elim_time"], -np.inf)),  # padding: never present
            "bond": torch.as_tensor(a["bond"]).long(), "t0": torch.zeros(S, dtype=dtype),
-           "bond_length": (q[:, 0, :, None, :2] - q[:, 0, None, :, :2]).norm(dim=-1),
+           "bond_length": t(a["bond_rest"]) / G.CANVAS,
            "traj_id": torch.arange(S)}
     return Trajectories(q, qd, torch.as_tensor(a["length"]).long(), valid, float(a["dt"]), ctx)
 

@@ -7,7 +7,9 @@ ball minus gravity (canvas units / s², y down), i.e. what the block does to it.
 - ``support``: a ball resting on a horizontal block at varying heights (gap from -4 to +20 px)
 - ``angle``: a ball touching a block tilted from 0° to 90°
 - ``impact``: a ball touching a horizontal block, falling onto it at varying speeds
-- ``spring``: a ball tied by a spring to a block, displaced sideways from rest
+- ``spring``: a ball hanging 100 px below a block on a spring of iphyre's rest length (20 px), displaced
+  sideways; pymunk's law there, -k (|d| - 20 px) d/|d| with k = 1 /s², pulls back with a slope of
+  -(1 - 20/100) px/s² per px at small displacements (``SPRING_SLOPE`` in canvas units / s² per px)
 """
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ from .data import ANGLE_SCALE
 from .simulate import SPRING
 
 BALL_R, HALF = 20.0, 100.0  # px
+SPRING_REST, SPRING_DROP = 20.0, 100.0  # px: iphyre's spring rest length; the probe ball's depth below the block
+SPRING_SLOPE = -(1.0 - SPRING_REST / SPRING_DROP) / G.CANVAS  # pymunk's small-displacement slope, see above
 
 
 def scene(ball_xy: torch.Tensor, block_angle: torch.Tensor, ball_v: torch.Tensor, spring: bool = False):
@@ -36,7 +40,7 @@ def scene(ball_xy: torch.Tensor, block_angle: torch.Tensor, ball_v: torch.Tensor
     bond = torch.zeros(K, 2, 2, dtype=torch.long)
     if spring:
         bond[:, 0, 1] = bond[:, 1, 0] = SPRING
-    rest = torch.full((K, 2, 2), 100.0 / G.CANVAS)
+    rest = torch.full((K, 2, 2), SPRING_REST / G.CANVAS)
     ctx = {"half_length": torch.tensor([HALF, 0.0]).repeat(K, 1) / G.CANVAS,
            "radius": torch.tensor([G.BAR_RADIUS, BALL_R]).repeat(K, 1) / G.CANVAS,
            "ball": torch.tensor([0.0, 1.0]).repeat(K, 1), "dynamic": torch.tensor([0.0, 1.0]).repeat(K, 1),
@@ -70,7 +74,7 @@ def responses(model: torch.nn.Module, n: int = 61) -> dict[str, Any]:
     probe("impact", speed, torch.tensor([300.0, 300.0 - touch]).repeat(n, 1), torch.zeros(n),
           torch.stack([torch.zeros(n), speed], -1))
     dx = torch.linspace(-60, 60, n)
-    probe("spring", dx, torch.stack([300.0 + dx, torch.full_like(dx, 400.0)], -1), torch.zeros(n),
+    probe("spring", dx, torch.stack([300.0 + dx, torch.full_like(dx, 300.0 + SPRING_DROP)], -1), torch.zeros(n),
           torch.zeros(n, 2), spring=True)
     return out
 

@@ -49,6 +49,11 @@ class IPhyreNFFConfig:
     contact_margin: float = 0.02  # canvas units (12 px) between surfaces within which objects interact
     gravity: float = 100.0 / 600.0  # initial value of the learned gravity, canvas units / s² (pymunk: 100 px/s²)
     force_scale: float = 2.0  # the network's outputs times this are accelerations (canvas units / s²)
+    # a spring or joint between two moving bodies pulls both equally and oppositely (masses are equal): each
+    # side's force is the antisymmetric mean of the two directions' DeepONet terms. Training plays only bond a
+    # ball to a static block, so this changes nothing there. Off: on the cross games' moving bonds
+    # (impulse_spring, impulse_pendulum) it did not stop the rollouts from diverging (docs/RESULTS.md).
+    bond_third_law: bool = False
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.005))
 
@@ -198,10 +203,30 @@ class IPhyreForce(nn.Module):
         inv_inertia = self.log_k.exp()[is_bar.long()] / size ** 2
         free = torch.where(contact, raw[:, 2], torch.zeros_like(raw[:, 2]))
         alpha = inv_inertia * (cross2(arm, a) + 0.1 * s * free * obj["r"][b, qi])  # lever + free torque
+        if self.cfg.bond_third_law:
+            a = self.equal_and_opposite(a, pr, N, ctx["movable"])
         per_pair = torch.cat([a, (alpha * ANGLE_SCALE)[:, None]], -1)
         acc = per_pair.new_zeros(B * N, 3).index_add_(0, b * N + qi, per_pair).view(B, N, 3)
         zero = torch.zeros_like(self.gravity)
         return acc + torch.stack([zero, self.gravity, zero])
+
+    @staticmethod
+    def equal_and_opposite(a: torch.Tensor, pr: dict[str, torch.Tensor], N: int, movable: torch.Tensor) -> torch.Tensor:
+        """``a`` ``[P, 2]`` with every bond between two moving bodies made antisymmetric: ``(a_qs - a_sq) / 2``.
+
+        Both directions of such a bond are in the pair list (its query and its source are both movable)."""
+        b, qi, si = pr["b"], pr["q"], pr["s"]
+        pick = (pr["kind"] > 0) & (movable[b, si] > 0)
+        idx = pick.nonzero(as_tuple=True)[0]
+        if not len(idx):
+            return a
+        key = (b[idx] * N + qi[idx]) * N + si[idx]
+        rev = (b[idx] * N + si[idx]) * N + qi[idx]
+        order = key.argsort()
+        pos = order[torch.searchsorted(key[order], rev).clamp(max=len(idx) - 1)]
+        if not torch.equal(key[pos], rev):
+            raise ValueError("a bond between two moving bodies lacks its reverse pair (is 'bond' symmetric?)")
+        return a.index_copy(0, idx, 0.5 * (a[idx] - a[idx[pos]]))
 
 
 class IPhyreSimulator(LearnedSimulator):
@@ -210,7 +235,7 @@ class IPhyreSimulator(LearnedSimulator):
     def rollout(self, q0, qd0, ctx, times):
         ctx = dict(ctx)
         ctx["mass"] = torch.ones_like(q0[..., 0])
-        if "bond_length" not in ctx:  # a joint keeps, a spring starts from, the distance seen at the start
+        if "bond_length" not in ctx:  # no recorded rest lengths (data has them): the distances at the start
             ctx["bond_length"] = (q0[:, :, None, :2] - q0[:, None, :, :2]).norm(dim=-1)
         return super().rollout(q0, qd0, ctx, times)
 

@@ -42,6 +42,7 @@ class Episode:
     dynamic: np.ndarray  # [N] bool
     elim_time: np.ndarray  # [N] s, inf where never eliminated
     bond: np.ndarray  # [N, N] int8, JOINT or SPRING between the two objects (symmetric), else 0
+    bond_rest: np.ndarray  # [N, N] px: a joint's fixed distance, a spring's rest length (symmetric), else 0
     success: bool
     length: int  # recorded frames
 
@@ -85,6 +86,7 @@ def play(game: str, actions, record: bool = True) -> Episode:
     for code, key in ((JOINT, "joint"), (SPRING, "spring")):
         for i, j in spec.get(key, []):
             bond[i, j] = bond[j, i] = code
+    rest = bond_rest(env.space, bodies)
     dyn = np.array(spec["dynamic"], bool)
     clicks = sorted(zip(times.tolist(), eliminable_centres(game)), key=lambda a: a[0])
     steps_per_frame = G.FPS_SIM // G.FPS_OUT
@@ -115,7 +117,25 @@ def play(game: str, actions, record: bool = True) -> Episode:
     eli = np.array(spec["eli"], bool)
     radius = np.array([s.radius for s in shapes], np.float32)
     return Episode(game, times.astype(np.float32), pos, angle, vel, omega, half.astype(np.float32), radius, is_ball,
-                   eli, dyn, elim, bond, success, frame)
+                   eli, dyn, elim, bond, rest, success, frame)
+
+
+def bond_rest(space, bodies) -> np.ndarray:
+    """``[N, N]`` px read from the pymunk constraints: a pin joint's distance (fixed when it is made), a damped
+    spring's rest length (iphyre's are 20 px, far shorter than the distance a game starts them at)."""
+    import pymunk
+
+    index = {id(b): i for i, b in enumerate(bodies)}
+    rest = np.zeros((len(bodies), len(bodies)), np.float32)
+    for c in space.constraints:
+        i, j = index[id(c.a)], index[id(c.b)]
+        if isinstance(c, pymunk.PinJoint):
+            rest[i, j] = rest[j, i] = c.distance
+        elif isinstance(c, pymunk.DampedSpring):
+            rest[i, j] = rest[j, i] = c.rest_length
+        else:
+            raise ValueError(f"unexpected pymunk constraint {type(c).__name__} between objects {i} and {j}")
+    return rest
 
 
 def _record(bodies, base, elim, pos, angle, vel, omega, t) -> None:

@@ -67,7 +67,7 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int 
     ``n`` keeps the first n trajectories of each split. Each setting also reports ``nfe_per_frame``, and
     ``diverged``: rollouts that reached NaN or inf are counted there and left out of the metrics.
     """
-    model = _load(ckpt, device, integrator)
+    model = load_model(ckpt, device, integrator)
     data_dir = Path(data_dir)
     out = {}
     known = {"within_T": ("within", horizon), "within_3T": ("within", 3 * horizon), "cross_3T": ("cross", 3 * horizon)}
@@ -129,16 +129,6 @@ def gradient_plan(model, traj, target_frame: int, iters: int = 100, lr: float = 
     return q0.detach(), qd0.detach()
 
 
-def _load(ckpt: str | os.PathLike, device: str, integrator: IntegratorConfig | None) -> torch.nn.Module:
-    """The checkpoint's model, its integrator replaced by ``integrator`` when given (test time)."""
-    model = load_model(ckpt, device)
-    if integrator is not None:
-        if not hasattr(model, "integrator"):
-            raise ValueError(f"{ckpt}: {type(model).__name__} is a discrete transition model; it has no integrator")
-        model.integrator = integrator
-    return model
-
-
 def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int = 50, n: int = 200,
          method: str = "backward", iters: int = 100, lr: float = 0.1, device: str = "cpu",
          splits: tuple[str, ...] = ("within", "cross"),
@@ -146,7 +136,7 @@ def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int
     """Initial-condition recovery for ``n`` scenarios per split: MSE over positions and velocities, wall time.
 
     ``integrator`` replaces the checkpoint's at test time (e.g. a finer step for backward integration)."""
-    model = _load(ckpt, device, integrator).requires_grad_(False)  # planners differentiate states, not weights
+    model = load_model(ckpt, device, integrator).requires_grad_(False)  # planners differentiate states, not weights
     out = {}
     for split in splits:
         path = Path(data_dir) / f"{split}.npz"

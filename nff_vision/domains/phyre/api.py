@@ -159,13 +159,13 @@ def held_out_shards(ckpt: str | os.PathLike, ds: PhyreDataset) -> list[int]:
 
 
 def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[int] | None = None,
-             progress: bool = True, held_out: bool = False) -> dict[str, list[float]]:
+             progress: bool = True, held_out: bool = False, integrator=None) -> dict[str, list[float]]:
     """Centre error (mean and median over rollouts) and IoU (mean) per frame, model and "nothing moves", and
     the fraction of diverged rollouts, on ``shards`` (or on the tasks the checkpoint's training held out, with
-    ``held_out``)."""
+    ``held_out``). ``integrator`` (``IntegratorConfig``) replaces the checkpoint's at test time."""
     from tqdm import tqdm
 
-    model = load_model(ckpt).eval()
+    model = load_model(ckpt, integrator=integrator)
     ds = PhyreDataset(data_dir)
     if held_out:
         shards = held_out_shards(ckpt, ds)

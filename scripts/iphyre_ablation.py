@@ -1,0 +1,69 @@
+"""I-PHYRE training recipes side by side: each checkpoint's Table 1 RMSE / FPE / R (within, cross) on today's
+data, its integrator, epochs, augmentation and training wall time, written between ``<!-- iphyre-ablation:begin -->``
+and ``<!-- iphyre-ablation:end -->`` of docs/RESULTS.md.
+
+    python scripts/iphyre_ablation.py --run "shipped=models/iphyre/nff.pt" --run "verlet 0.02=runs/iphyre_vm/model.pt"
+
+Every row is evaluated here, now, by ``nff_vision.domains.iphyre.api.evaluate`` (plays whose rollout diverged are
+counted and left out of that row).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+from pathlib import Path
+
+from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.io import write_json
+from nff_vision.report import machine, replace_section
+from nff_vision.runtime import configure
+
+
+def row(name: str, ckpt: str, ev: dict) -> str:
+    ck = read_checkpoint(ckpt)
+    mc, tc, hist = ck["model_config"], ck.get("train_config", {}), ck.get("history", {})
+    integ = f"{mc['integrator']['method']} {mc['integrator']['step_size']:g} s"
+    epochs = hist["epoch"][-1] if hist.get("epoch") else "?"
+    wall = ck.get("meta", {}).get("wall_s")
+    cells = []
+    for split in ("within", "cross"):
+        r = ev[split]
+        gone = f" ({r['diverged']} diverged)" if r.get("diverged") else ""
+        cells.append(f"{r['rmse']:.3f} ± {r['rmse_sem']:.3f} / {r['fpe']:.3f} / {r['r']:.3f}{gone}")
+    minutes = f"{wall / 60:.1f}" if wall else "?"
+    return f"| {name} | {integ} | {epochs} | {tc.get('augment') or '—'} | {minutes} | {cells[0]} | {cells[1]} |"
+
+
+def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="repeatable")
+    ap.add_argument("--data", default="data/generated/iphyre")
+    ap.add_argument("--out", default="out/results/iphyre/ablation.json")
+    ap.add_argument("--results", default="docs/RESULTS.md", help="\"\" = print only")
+    ap.add_argument("--note", default="", help="a line under the table (how the runs were trained)")
+    args = ap.parse_args()
+    from nff_vision.domains.iphyre.api import evaluate
+
+    runs = [r.split("=", 1) for r in args.run]
+    if any(len(r) != 2 for r in runs):
+        raise SystemExit("--run takes NAME=CKPT")
+    evals = {name: evaluate(ckpt, args.data, baseline=False) for name, ckpt in runs}
+    write_json(args.out, evals)
+    cmd = "python scripts/iphyre_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
+    lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
+             "this run on the same plays; RMSE ± SEM / FPE / R over moving objects' centres; paper NFF within "
+             "0.048 / 0.042 / 0.997, cross 0.131 / 0.111 / 0.980):", "",
+             "| run | integrator | epochs | augmentation | train min | within RMSE / FPE / R | cross RMSE / FPE / R |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [row(name, ckpt, evals[name]) for name, ckpt in runs]
+    if args.note:
+        lines += ["", args.note]
+    block = "\n".join(lines)
+    if args.results:  # "" = print only
+        replace_section(args.results, "iphyre-ablation", block)
+    print(block)
+
+
+if __name__ == "__main__":
+    main()
