@@ -90,8 +90,8 @@ def validate(a: dict[str, np.ndarray], where: str) -> None:
     S, T, N, _ = a["pos"].shape
     shapes = {"angle": (S, T, N), "vel": (S, T, N, 2), "omega": (S, T, N), "half_length": (S, N), "radius": (S, N),
               "ball": (S, N), "eliminable": (S, N), "dynamic": (S, N), "elim_time": (S, N), "bond": (S, N, N),
-              "bond_rest": (S, N, N), "n_objects": (S,), "length": (S,), "success": (S,), "actions": (S, G.MAX_ELIMINABLE), "game": (S,),
-              "dt": ()}
+              "bond_rest": (S, N, N), "n_objects": (S,), "length": (S,), "success": (S,),
+              "actions": (S, G.MAX_ELIMINABLE), "game": (S,), "dt": ()}
     check_arrays(a, where, "an I-PHYRE file", FIELDS, shapes,
                  ("pos", "angle", "vel", "omega", "half_length", "radius", "actions", "dt", "bond_rest"))
     if np.isnan(a["elim_time"]).any():
