@@ -52,7 +52,8 @@ def main() -> None:
     write_json(args.out, evals)
     cmd = "python scripts/iphyre_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
-             "this run on the same plays; RMSE ± SEM / FPE / R over moving objects' centres; paper NFF within "
+             "this run on the same plays, less each row's diverged ones; RMSE ± SEM / FPE / R over moving objects' "
+             "centres; paper NFF within "
              "0.048 / 0.042 / 0.997, cross 0.131 / 0.111 / 0.980):", "",
              "| run | integrator | epochs | augmentation | train min | within RMSE / FPE / R | cross RMSE / FPE / R |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
