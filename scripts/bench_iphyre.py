@@ -21,9 +21,9 @@ import torch
 
 from nff_vision.config import to_dict
 from nff_vision.core import create_model, segments
-from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.core.budget import parallel_seconds_per_step, seconds_per_step
 from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import dynamic_loss, load_experiment
 from nff_vision.domains.iphyre.data import load_trajectories

@@ -230,7 +230,8 @@ class IPhyreForce(nn.Module):
 
 
 class IPhyreSimulator(LearnedSimulator):
-    """``LearnedSimulator`` that completes the context (masses, bond rest lengths at frame 0) per rollout."""
+    """``LearnedSimulator`` that completes the context per rollout: masses, and bond rest lengths (the centre
+    distances at the start) where the context has none."""
 
     def rollout(self, q0, qd0, ctx, times):
         ctx = dict(ctx)
