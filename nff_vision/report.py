@@ -45,3 +45,32 @@ def replace_section(path: str | os.PathLike, name: str, block: str) -> None:
     new = re.sub(f"{re.escape(begin)}.*?{re.escape(end)}", lambda m: f"{begin}\n{block}\n{end}", text, count=1, flags=re.S)
     with atomic_path(path) as tmp:
         tmp.write_text(new)
+
+
+def named_runs(specs: list[str]) -> list[tuple[str, str]]:
+    """``["NAME=CKPT", ...]`` (the ablation scripts' ``--run``) as ``[(name, ckpt), ...]``; bad ones named."""
+    runs = [tuple(s.split("=", 1)) for s in specs]
+    bad = [s for s, r in zip(specs, runs) if len(r) != 2 or not all(r)]
+    if bad:
+        raise SystemExit(f"--run takes NAME=CKPT, got {bad}")
+    return runs
+
+
+def publish(results: str | os.PathLike | None, name: str, lines: list[str]) -> None:
+    """Prints a rendered section and, unless ``results`` is empty, writes it between ``name``'s markers."""
+    block = "\n".join(lines)
+    if results:
+        replace_section(results, name, block)
+    print(block)
+
+
+def ablation_parser(doc: str | None, data: str, out: str):
+    """The ablation scripts' common arguments: repeatable ``--run NAME=CKPT``, ``--data``, ``--out``, ``--results``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="repeatable")
+    ap.add_argument("--data", default=data)
+    ap.add_argument("--out", default=out, help="JSON of every row's metrics")
+    ap.add_argument("--results", default="docs/RESULTS.md", help="\"\" = print only")
+    return ap

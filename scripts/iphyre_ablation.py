@@ -9,13 +9,12 @@ counted and left out of that row).
 """
 from __future__ import annotations
 
-import argparse
 import datetime
 from pathlib import Path
 
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.io import write_json
-from nff_vision.report import machine, replace_section
+from nff_vision.report import ablation_parser, machine, named_runs, publish
 from nff_vision.runtime import configure
 
 
@@ -36,18 +35,12 @@ def row(name: str, ckpt: str, ev: dict) -> str:
 
 def main() -> None:
     configure()  # nff_vision.runtime: flush denormals
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="repeatable")
-    ap.add_argument("--data", default="data/generated/iphyre")
-    ap.add_argument("--out", default="out/results/iphyre/ablation.json")
-    ap.add_argument("--results", default="docs/RESULTS.md", help="\"\" = print only")
+    ap = ablation_parser(__doc__, "data/generated/iphyre", "out/results/iphyre/ablation.json")
     ap.add_argument("--note", default="", help="a line under the table (how the runs were trained)")
     args = ap.parse_args()
     from nff_vision.domains.iphyre.api import evaluate
 
-    runs = [r.split("=", 1) for r in args.run]
-    if any(len(r) != 2 for r in runs):
-        raise SystemExit("--run takes NAME=CKPT")
+    runs = named_runs(args.run)
     evals = {name: evaluate(ckpt, args.data, baseline=False) for name, ckpt in runs}
     write_json(args.out, evals)
     cmd = "python scripts/iphyre_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
@@ -60,10 +53,7 @@ def main() -> None:
     lines += [row(name, ckpt, evals[name]) for name, ckpt in runs]
     if args.note:
         lines += ["", args.note]
-    block = "\n".join(lines)
-    if args.results:  # "" = print only
-        replace_section(args.results, "iphyre-ablation", block)
-    print(block)
+    publish(args.results, "iphyre-ablation", lines)  # --results "" = print only
 
 
 if __name__ == "__main__":

@@ -32,6 +32,19 @@ def fmt(res: dict, key: str) -> str:
     return f"{res[key]:.3f} ± {res[key + '_sem']:.3f}"
 
 
+def loss_name(tc: dict) -> str:
+    """``10-frame segments (stride 2), robust loss scale 0.0001`` from a checkpoint's train config."""
+    c = tc.get("robust_scale", 0.0)
+    seg = f"{tc.get('segment')}-frame segments (stride {tc.get('segment_stride', 1)})"
+    return f"{seg}, robust loss scale {c:g}" if c else f"{seg}, plain MSE loss"
+
+
+def output_name(mc: dict) -> str:
+    if mc.get("output", "force") == "field":
+        return "read as force per unit receiver mass (`output=field`), so dv/dt is the network's output"
+    return "divided by the explicit mass"
+
+
 def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str:
     ck = read_checkpoint(ckpt_path)
     meta, tc = ck.get("meta", {}), ck.get("train_config", {})
@@ -42,8 +55,8 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
     lines = [
         f"Produced {today} on {machine} by `{cmd}`",
         f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
-        f"{ck['model_config'].get('layers', 3)} layers, {integ['method']} step {integ['step_size']}, {epochs} epochs "
-        f"of batch {tc.get('batch_size')}, augmentation {tc.get('augment') or 'none'}, "
+        f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}, {integ['method']} step {integ['step_size']}, {epochs} epochs "
+        f"of batch {tc.get('batch_size')}, augmentation {tc.get('augment') or 'none'}, {loss_name(tc)}, "
         f"trained in {meta.get('wall_s', float('nan')) / 60:.1f} min on {meta.get('n_train', '?')} trajectories).",
         "",
         "**Table 1, N-body (ours vs the paper's NFF)** — mean ± SEM over trajectories, positions only:",
@@ -87,15 +100,15 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
     return f"""# Model card: N-body Neural Force Field (`models/nbody/nff.pt`)
 
 - **What it is**: `nbody_nff` — pairwise DeepONet force (branch: source mass; trunk: receiver mass and
-  relative position; hidden {mc['hidden']}, {mc['layers']} layers each) divided by the explicit mass and
+  relative position; hidden {mc['hidden']}, {mc['layers']} layers each) {output_name(mc)},
   integrated with {mc['integrator']['method']} at step {mc['integrator']['step_size']} (frames are 0.1 apart).
 - **Data**: the paper's N-body training split, generated here with REBOUND (ias15, G = 1):
   {meta.get('n_train', '?')} trajectories of 50 frames (50 each of 2-/3-body planetary/cometary), cut into
-  every 5-frame segment; validation split of its own seed. `nff nbody generate --out data/nbody`.
+  {tc.get('segment')}-frame segments starting every {tc.get('segment_stride', 1)} frames; validation split of its own seed. `nff nbody generate --out data/nbody`.
 - **Training**: `{train_cmd}` — {hist.get('epoch', [0])[-1]} epochs, batch {tc.get('batch_size')} segments,
   Adam lr {tc.get('lr')} cosine to {tc.get('lr_min')}, weight decay {tc.get('weight_decay')},
   grad clip {tc.get('grad_clip')}, bf16 matmuls {tc.get('autocast_bf16')}, augmentation
-  {tc.get('augment') or 'none'}, seed {tc.get('seed')};
+  {tc.get('augment') or 'none'}, {loss_name(tc)}, seed {tc.get('seed')};
   {meta.get('wall_s', float('nan')) / 60:.1f} min on {where}{'' if rss is None else f', peak memory {rss:.2f} GiB'}.
 - **Metrics** (`{cmd}`; positions, mean ± SEM over 200 trajectories; see docs/RESULTS.md for the paper's):
 

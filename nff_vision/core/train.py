@@ -45,22 +45,38 @@ class TrainConfig:
     group: str = ""  # ctx key: batches are cut from a group-wise shuffled order (e.g. one task's segments
     # together, so a vision model encodes each task's masks once per step); "" = plain shuffle
     augment: str = ""  # a registered augmentation applied to every training batch (core.augment); "" = none
+    # Cauchy scale c of a robust loss: each segment's own error e (position MSE + velocity_weight x velocity
+    # MSE) enters as c * log(1 + e / c), which is e for e << c and grows only logarithmically above it, so a
+    # few unlearnable segments (N-body close encounters) stop dominating the gradient. 0 = the plain MSE over
+    # the batch (the paper's). Not in the paper; ablation in docs/RESULTS.md.
+    robust_scale: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.robust_scale >= 0:
+            raise ValueError(f"train.robust_scale must be >= 0 (0 = plain MSE), got {self.robust_scale}")
 
 
-def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """MSE over ``[B, T, N, D]`` entries of valid objects (``valid`` ``[B, N]``)."""
+def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor, per_segment: bool = False) -> torch.Tensor:
+    """MSE over ``[B, T, N, D]`` entries of valid objects (``valid`` ``[B, N]``); ``[B]`` if ``per_segment``."""
     m = valid[:, None, :, None].to(pred.dtype).expand_as(pred)
-    return ((pred - true) ** 2 * m).sum() / m.sum().clamp(min=1)
+    dims = (1, 2, 3) if per_segment else tuple(range(pred.dim()))
+    return ((pred - true) ** 2 * m).sum(dims) / m.sum(dims).clamp(min=1)
+
+
+def robust_mean(err: torch.Tensor, scale: float) -> torch.Tensor:
+    """Mean of ``scale * log(1 + err / scale)`` over per-segment errors ``[B]`` (Cauchy loss; see TrainConfig)."""
+    return (scale * torch.log1p(err / scale)).mean()
 
 
 def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:
     ctx = torch.autocast(batch.q.device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else contextlib.nullcontext()
     with ctx:
         q, qd = model.simulate(batch)
-    loss = masked_mse(q.float(), batch.q, batch.valid)
+    per_segment = cfg.robust_scale > 0
+    loss = masked_mse(q.float(), batch.q, batch.valid, per_segment)
     if cfg.velocity_weight:
-        loss = loss + cfg.velocity_weight * masked_mse(qd.float(), batch.qd, batch.valid)
-    return loss
+        loss = loss + cfg.velocity_weight * masked_mse(qd.float(), batch.qd, batch.valid, per_segment)
+    return robust_mean(loss, cfg.robust_scale) if per_segment else loss
 
 
 LossFn = Callable[[nn.Module, Trajectories, TrainConfig], torch.Tensor]

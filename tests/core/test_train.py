@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from nff_vision.core.data import Trajectories
-from nff_vision.core.train import TrainConfig, epoch_order
+from nff_vision.core.train import TrainConfig, epoch_order, masked_mse, robust_mean
 
 
 def trajectories(groups: list[int]) -> Trajectories:
@@ -56,3 +56,27 @@ def test_load_model_replaces_the_integrator_at_test_time_or_refuses_by_name(tmp_
     save_checkpoint(tmp_path / "in.pt", create_model("interaction_network", {}))
     with pytest.raises(ValueError, match="in.pt: .*discrete transition model"):
         load_model(tmp_path / "in.pt", integrator=IntegratorConfig("rk4", 0.1))
+
+
+def test_per_segment_mse_counts_only_valid_objects():
+    true = torch.zeros(2, 2, 3, 1)
+    pred = torch.zeros(2, 2, 3, 1)
+    pred[0, :, 0] = 1.0  # segment 0: object 0 off by 1 in both frames
+    pred[1, :, 2] = 2.0  # segment 1: a padding slot, which must not count
+    pred[1, 1, 1] = 3.0  # segment 1: object 1 off by 3 in one frame
+    valid = torch.tensor([[1, 1, 1], [1, 1, 0]], dtype=torch.bool)
+    per = masked_mse(pred, true, valid, per_segment=True)
+    assert torch.allclose(per, torch.tensor([2 / 6, 9 / 4]))
+    assert torch.allclose(masked_mse(pred, true, valid), torch.tensor((2 + 9) / 10))
+
+
+def test_robust_loss_is_mse_for_small_errors_and_caps_an_outliers_gradient():
+    c = 1e-4
+    small = torch.full((4,), 1e-7)
+    assert torch.allclose(robust_mean(small, c), small.mean(), rtol=1e-3)
+    err = torch.tensor([1e-6, 1e-6, 1e-6, 1.0], requires_grad=True)  # one close encounter
+    robust_mean(err, c).backward()
+    assert err.grad[0] == pytest.approx(0.25 * c / (c + 1e-6))  # d/de c log(1 + e/c) = c / (c + e)
+    assert err.grad[3] < 1e-3 * err.grad[0]  # under plain MSE all four would weigh the same
+    with pytest.raises(ValueError, match="train.robust_scale"):
+        TrainConfig(robust_scale=-1.0)

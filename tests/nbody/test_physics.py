@@ -98,3 +98,22 @@ def test_rotated_segments_are_still_rebound_trajectories(nbody_data):
 def test_unknown_augmentation_is_named():
     with pytest.raises(KeyError, match="train.augment='shear' is not a registered augmentation; known: .*rotate"):
         get_augment("shear")
+
+
+def test_field_output_is_force_per_unit_receiver_mass():
+    from nff_vision.core.registry import create_model
+
+    torch.manual_seed(0)
+    force_model = create_model("nbody_nff", {"hidden": 16})
+    field_model = create_model("nbody_nff", {"hidden": 16, "output": "field"})
+    field_model.load_state_dict(force_model.state_dict())  # same weights, only the reading differs
+    q = torch.randn(3, 4, 3)
+    ctx = {"mass": torch.tensor([[5.0, 0.05, 0.1, 0.15]] * 3), "movable": torch.ones(3, 4)}
+    f_force = force_model.force(q, torch.zeros_like(q), ctx)
+    f_field = field_model.force(q, torch.zeros_like(q), ctx)
+    torch.testing.assert_close(f_field, f_force * ctx["mass"][..., None])
+    # so under dv/dt = F / m a field model's acceleration is the network's output itself
+    with pytest.raises(ValueError, match="output must be 'force' or 'field'"):
+        create_model("nbody_nff", {"output": "acceleration"})
+    with pytest.raises(ValueError, match="newton3 needs output='force'"):
+        create_model("nbody_nff", {"output": "field", "newton3": True})

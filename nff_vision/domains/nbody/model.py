@@ -29,12 +29,22 @@ class NBodyNFFConfig:
     # what the trunk sees of a pair besides the receiver's mass: "relative" = x_q - x_s (the paper's state);
     # "distance" = that plus |x_q - x_s| and the unit vector (x_q - x_s) / |x_q - x_s| (not in the paper)
     pair_features: str = "relative"
+    # what the DeepONet's output is: "force" (the paper's: dv/dt = F / m of the receiver) or "field", the force
+    # per unit receiver mass (F = m_q x output, so dv/dt = output). Gravity's acceleration does not depend on
+    # the receiver's own mass; as a force the network must learn F proportional to m_q, and it extrapolated
+    # that badly to the cross split's heavier receivers (0.05-0.15; training 0.05-0.1). Not in the paper; the
+    # shipped checkpoint uses "field" (docs/RESULTS.md, N-body ablations).
+    output: str = "force"
 
     def __post_init__(self) -> None:
         if self.operator not in ("deeponet", "mlp"):
             raise ValueError(f"operator must be 'deeponet' or 'mlp', got {self.operator!r}")
         if self.pair_features not in PAIR_FEATURES:
             raise ValueError(f"pair_features must be one of {list(PAIR_FEATURES)}, got {self.pair_features!r}")
+        if self.output not in ("force", "field"):
+            raise ValueError(f"output must be 'force' or 'field', got {self.output!r}")
+        if self.output == "field" and self.newton3:
+            raise ValueError("newton3 needs output='force' (an antisymmetric field times unequal masses is not)")
         if self.operator == "mlp" and self.newton3:
             raise ValueError("newton3 is implemented for the DeepONet operator only")
     integrator: IntegratorConfig = dataclasses.field(default_factory=IntegratorConfig)
@@ -58,12 +68,12 @@ def interaction_mask(valid: torch.Tensor) -> torch.Tensor:
 
 
 class NBodyForce(nn.Module):
-    """Force on each body: ``sum_s W(f_theta(m_s) * f_phi(m_q, x_q - x_s)) + b``."""
+    """Force on each body: ``sum_s W(f_theta(m_s) * f_phi(m_q, x_q - x_s)) + b`` (times ``m_q`` for a field)."""
 
     def __init__(self, hidden: int = 256, layers: int = 3, newton3: bool = False, operator: str = "deeponet",
-                 features: str = "relative"):
+                 features: str = "relative", output: str = "force"):
         super().__init__()
-        self.features = features
+        self.features, self.per_unit_mass = features, output == "field"
         trunk_in = 1 + PAIR_FEATURES[features]
         if operator == "mlp":
             self.field = PairMLPField(branch_in=1, trunk_in=trunk_in, out_dim=3, hidden=hidden, layers=layers)
@@ -78,6 +88,11 @@ class NBodyForce(nn.Module):
         return ctx
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        f = self.pair_sum(q, ctx)  # [B, N, 3]
+        return f * ctx["mass"][..., None] if self.per_unit_mass else f
+
+    def pair_sum(self, q: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[B, N, 3]``: the DeepONet's output summed over each body's sources."""
         m = ctx["mass"]  # [B, N]
         B, N = m.shape
         mask = interaction_mask(ctx["movable"] > 0)
@@ -97,7 +112,7 @@ class NBodyForce(nn.Module):
 
 @register_model("nbody_nff", NBodyNFFConfig)
 def build_nbody_nff(cfg: NBodyNFFConfig) -> LearnedSimulator:
-    force = NBodyForce(cfg.hidden, cfg.layers, cfg.newton3, cfg.operator, cfg.pair_features)
+    force = NBodyForce(cfg.hidden, cfg.layers, cfg.newton3, cfg.operator, cfg.pair_features, cfg.output)
     return LearnedSimulator(force, dims=3, integrator=cfg.integrator, mass="explicit")
 
 

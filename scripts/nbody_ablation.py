@@ -1,0 +1,61 @@
+"""N-body training recipes side by side: each checkpoint's Table 1 RMSE (within [0,T], within [0,3T], cross),
+cross FPE and Table 3 backward-planning MSE (within, cross), with what set it apart and its training wall
+time, written between ``<!-- nbody-ablation:begin -->`` and ``<!-- nbody-ablation:end -->`` of docs/RESULTS.md.
+
+    python scripts/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "robust=runs/x/model.pt"
+
+Every row is evaluated here, now, by ``nff_vision.domains.nbody.api.evaluate`` and ``plan`` on the same data.
+"""
+from __future__ import annotations
+
+import datetime
+
+from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.io import write_json
+from nff_vision.report import ablation_parser, machine, named_runs, publish
+from nff_vision.runtime import configure
+
+PAPER = "| paper's NFF | Euler 1e-3 (Table 2), force, 5-frame MSE | 5000 | — | 0.097 | 0.525 | 1.226 | 1.418 | 0.067 | 0.140 |"
+
+
+def recipe(ck: dict) -> str:
+    """What the run was trained as: integrator, what the network outputs, segment length and loss."""
+    mc, tc = ck["model_config"], ck.get("train_config", {})
+    loss = f"robust {tc['robust_scale']:g}" if tc.get("robust_scale") else "MSE"
+    return (f"{mc['integrator']['method']} {mc['integrator']['step_size']:g}, {mc.get('output', 'force')}, "
+            f"{tc.get('segment')}-frame {loss}")
+
+
+def row(name: str, ckpt: str, ev: dict, plans: dict) -> str:
+    ck = read_checkpoint(ckpt)
+    hist, wall = ck.get("history", {}), ck.get("meta", {}).get("wall_s")
+    epochs = hist["epoch"][-1] if hist.get("epoch") else "?"
+    rmse = [f"{ev[s]['rmse']:.3f} ± {ev[s]['rmse_sem']:.3f}" for s in ("within_T", "within_3T", "cross_3T")]
+    plan = [f"{plans[s]['mse']:.3f} ± {plans[s]['mse_sem']:.3f}" for s in ("within", "cross")]
+    minutes = f"{wall / 60:.1f}" if wall else "?"
+    return (f"| {name} | {recipe(ck)} | {epochs} | {minutes} | {' | '.join(rmse)} | {ev['cross_3T']['fpe']:.3f} | "
+            f"{' | '.join(plan)} |")
+
+
+def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
+    ap = ablation_parser(__doc__, "data/nbody", "out/results/nbody/ablation.json")
+    args = ap.parse_args()
+    from nff_vision.domains.nbody.api import evaluate, plan
+
+    runs = named_runs(args.run)
+    res = {name: {"evaluate": evaluate(ckpt, args.data), "plan": plan(ckpt, args.data)} for name, ckpt in runs}
+    write_json(args.out, res)
+    cmd = "python scripts/nbody_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
+    lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
+             "this run on the same 200 trajectories per split; RMSE ± SEM over positions; planning MSE over "
+             "positions and velocities of the state recovered at t = 0 from step 50):", "",
+             "| run | integrator, output, loss | epochs | train min | within [0,T] RMSE | within [0,3T] RMSE | "
+             "cross RMSE | cross FPE | plan within | plan cross |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [row(name, ckpt, res[name]["evaluate"], res[name]["plan"]) for name, ckpt in runs] + [PAPER]
+    publish(args.results, "nbody-ablation", lines)  # --results "" = print only
+
+
+if __name__ == "__main__":
+    main()
