@@ -1,6 +1,7 @@
 """Helpers for the scripts that write docs/RESULTS.md and model cards: the machine, peak memory, sections."""
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import re
@@ -64,10 +65,8 @@ def publish(results: str | os.PathLike | None, name: str, lines: list[str]) -> N
     print(block)
 
 
-def ablation_parser(doc: str | None, data: str, out: str):
+def ablation_parser(doc: str | None, data: str, out: str) -> argparse.ArgumentParser:
     """The ablation scripts' common arguments: repeatable ``--run NAME=CKPT``, ``--data``, ``--out``, ``--results``."""
-    import argparse
-
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="repeatable")
     ap.add_argument("--data", default=data)

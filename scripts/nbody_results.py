@@ -55,7 +55,8 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
     lines = [
         f"Produced {today} on {machine} by `{cmd}`",
         f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
-        f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}, {integ['method']} step {integ['step_size']}, {epochs} epochs "
+        f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}, "
+        f"{integ['method']} step {integ['step_size']}, {epochs} epochs "
         f"of batch {tc.get('batch_size')}, augmentation {tc.get('augment') or 'none'}, {loss_name(tc)}, "
         f"trained in {meta.get('wall_s', float('nan')) / 60:.1f} min on {meta.get('n_train', '?')} trajectories).",
         "",
