@@ -33,10 +33,9 @@ def fmt(res: dict, key: str) -> str:
 
 
 def loss_name(tc: dict) -> str:
-    """``10-frame segments (stride 2), robust loss scale 0.0001`` from a checkpoint's train config."""
+    """``robust loss scale 0.0001`` or ``plain MSE loss``, from a checkpoint's train config."""
     c = tc.get("robust_scale", 0.0)
-    seg = f"{tc.get('segment')}-frame segments (stride {tc.get('segment_stride', 1)})"
-    return f"{seg}, robust loss scale {c:g}" if c else f"{seg}, plain MSE loss"
+    return f"robust loss scale {c:g}" if c else "plain MSE loss"
 
 
 def output_name(mc: dict) -> str:
@@ -57,7 +56,8 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
         f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
         f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}, "
         f"{integ['method']} step {integ['step_size']}, {epochs} epochs "
-        f"of batch {tc.get('batch_size')}, augmentation {tc.get('augment') or 'none'}, {loss_name(tc)}, "
+        f"of batch {tc.get('batch_size')}, {tc.get('segment')}-frame segments (stride {tc.get('segment_stride', 1)}), "
+        f"augmentation {tc.get('augment') or 'none'}, {loss_name(tc)}, "
         f"trained in {meta.get('wall_s', float('nan')) / 60:.1f} min on {meta.get('n_train', '?')} trajectories).",
         "",
         "**Table 1, N-body (ours vs the paper's NFF)** — mean ± SEM over trajectories, positions only:",
