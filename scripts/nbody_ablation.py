@@ -40,13 +40,15 @@ def row(name: str, ckpt: str, ev: dict, plans: dict) -> str:
 def main() -> None:
     configure()  # nff_vision.runtime: flush denormals
     ap = ablation_parser(__doc__, "data/nbody", "out/results/nbody/ablation.json")
+    ap.add_argument("--section", default="nbody-ablation", help="the docs/RESULTS.md markers to write between")
     args = ap.parse_args()
     from nff_vision.domains.nbody.api import evaluate, plan
 
     runs = named_runs(args.run)
     res = {name: {"evaluate": evaluate(ckpt, args.data), "plan": plan(ckpt, args.data)} for name, ckpt in runs}
     write_json(args.out, res)
-    cmd = "python scripts/nbody_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
+    cmd = "python scripts/nbody_ablation.py " + " ".join(f'--run "{r}"' for r in args.run) + (
+        f" --section {args.section}" if args.section != "nbody-ablation" else "")
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
              "this run on the same 200 trajectories per split; RMSE ± SEM over positions; planning MSE over "
              "positions and velocities of the state recovered at t = 0 from step 50):", "",
@@ -54,7 +56,7 @@ def main() -> None:
              "cross RMSE | cross FPE | plan within | plan cross |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     lines += [row(name, ckpt, res[name]["evaluate"], res[name]["plan"]) for name, ckpt in runs] + [PAPER]
-    publish(args.results, "nbody-ablation", lines)  # --results "" = print only
+    publish(args.results, args.section, lines)  # --results "" = print only
 
 
 if __name__ == "__main__":

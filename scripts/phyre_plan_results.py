@@ -122,7 +122,8 @@ def main() -> None:
     ap.add_argument("--card", default=None)
     ap.add_argument("--reuse", action="store_true", help="reuse out/scorers.json if newer than the classifier")
     args = ap.parse_args()
-    args.cmd = f"python scripts/phyre_plan_results.py --plan {args.plan} --classifier {args.classifier}"
+    args.cmd = (f"python scripts/phyre_plan_results.py --plan {args.plan} --nff {args.nff} --classifier {args.classifier} "
+                f"--data {args.data} --test-data {args.test_data}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with PhyreWorker() as w:

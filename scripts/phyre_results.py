@@ -44,12 +44,34 @@ def table(res: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def epochs_run(ck: dict) -> int:
+    hist = ck.get("history", {})
+    return hist["epoch"][-1] if hist.get("epoch") else 0
+
+
+def contact_words(mc: dict) -> str:
+    """How the checkpoint reads a pair's DeepONet term: the friction law and the bound on repulsion."""
+    words = ("friction bounded by Coulomb's law, at most " f"{mc.get('friction_max', 1.0):g} times the repulsion"
+             if mc.get("friction", "free") == "coulomb" else "friction unbounded")
+    if mc.get("accel_max"):
+        words += f", repulsion and free torque saturating at {mc['accel_max']:g} scene units / s²"
+    return words
+
+
+def per_task(ck: dict) -> str:
+    meta = ck.get("meta", {})
+    n, tasks = meta.get("n_train"), meta.get("train_tasks")
+    return f"{n / tasks:.0f}" if n and tasks else "?"
+
+
 def training_line(ck: dict, rss: float | None) -> str:
-    meta, tc, hist = ck.get("meta", {}), ck.get("train_config", {}), ck.get("history", {})
-    epochs = hist.get("epoch", [0])[-1] if hist.get("epoch") else 0
+    meta, tc = ck.get("meta", {}), ck.get("train_config", {})
+    loss = f"robust loss scale {tc['robust_scale']:g}" if tc.get("robust_scale") else "MSE"
     return (f"{meta.get('n_train', '?')} training rollouts of {meta.get('train_tasks', '?')} tasks "
-            f"({meta.get('val_tasks', '?')} tasks held out), {epochs} epochs of 2-frame segments in batches of "
-            f"{tc.get('batch_size')} grouped by task, Adam {tc.get('lr')} cosine to {tc.get('lr_min')}; "
+            f"({meta.get('val_tasks', '?')} tasks held out), {epochs_run(ck)} epochs of 2-frame segments"
+            + (f" (weights of epoch {meta['selected_epoch']}, the lowest validation loss)" if "selected_epoch" in meta else "")
+            + " in batches of "
+            f"{tc.get('batch_size')} grouped by task, {loss}, Adam {tc.get('lr')} cosine to {tc.get('lr_min')}; "
             f"{meta.get('wall_s', float('nan')) / 60:.0f} min wall on this 2-core machine"
             + ("" if rss is None else f", peak memory {rss:.2f} GiB"))
 
@@ -61,7 +83,7 @@ def render(ckpt: Path, res: dict, fields: dict, cmd: str, rss: float | None, fig
                       f"{a['relative_error']:.2f}" for t, a in fields.items())
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}`
 (checkpoint `{ckpt}`: phyre_nff, hidden {mc['hidden']}, {mc['integrator']['method']} step
-{mc['integrator']['step_size']} s; {training_line(ck, rss)}).
+{mc['integrator']['step_size']} s, {contact_words(mc)}; {training_line(ck, rss)}).
 
 Prediction from what an agent sees (the initial scene with the placed ball, everything at rest), against the
 real simulator; per rollout the mean over its dynamic objects, then the median (centre error) or mean (IoU)
@@ -86,19 +108,19 @@ def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | Non
   outline samples). A DeepONet (branch: source object; trunk: the touching pair's gap, normal, contact
   point and relative velocity plus the query's own features; hidden {mc['hidden']}, {mc['layers']} layers)
   gives each touching pair's force, read as repulsion along the normal and friction along the tangent at
-  the contact point, plus a free torque; gravity is learned. Euler at {mc['integrator']['step_size']} s.
-- **Data**: the real phyre simulator, ball_cross_template fold 1 (train + dev tasks), 30 rollouts per task
-  at stride 60 (frames 1 s apart), half solved where possible. `nff phyre generate`.
+  the contact point ({contact_words(mc)}), plus a free torque; gravity is learned.
+  {mc['integrator']['method'].capitalize()} at {mc['integrator']['step_size']} s.
+- **Data**: the real phyre simulator, ball_cross_template fold 1 (train + dev tasks), {per_task(ck)} rollouts
+  per task at stride 60 (frames 1 s apart), half solved where possible. `nff phyre generate`.
 - **Training**: `{train_cmd}` — {training_line(ck, rss)}.
 - **Metrics** (`{cmd}`; centre error in px and mask IoU at t seconds, "nothing moves" in brackets):
 
 {table(res)}
 
-- **Limits**: 3 epochs on a 2-core CPU (the paper: 500 on a GPU) on the 310 tasks generated when it
-  started. Better than "nothing moves" for the first seconds, not at 16 s: contacts are still soft, so
-  objects sink into and can pass through thin bars. Under 1 % of rollouts diverge (a small ball's
-  learned friction and spin feed each other under explicit Euler), which makes mean errors meaningless;
-  a Coulomb bound on friction is the planned fix. See docs/RESULTS.md.
+- **Limits**: {epochs_run(ck)} epochs on a 2-core CPU (the paper: 500 on a GPU); "nothing moves" beside every
+  number in the table. Errors grow with the horizon (contacts are soft, so objects can sink into thin
+  bars), and whether the green ball touches its goal often turns on a few pixels, which limits planning.
+  See docs/RESULTS.md.
 """
 
 
@@ -108,7 +130,7 @@ def main() -> None:
     ap.add_argument("--ckpt", default="models/phyre/nff.pt")
     ap.add_argument("--data", default="data/generated/phyre/ball_cross_template_fold1")
     ap.add_argument("--test-data", default="data/generated/phyre/ball_cross_template_fold1_test")
-    ap.add_argument("--field-tasks", default="00000:001,00002:197,00016:560")
+    ap.add_argument("--field-tasks", default="00000:001,00002:197,00008:277")
     ap.add_argument("--grid", type=int, default=64)
     ap.add_argument("--rollout", default="00008:277@0.646,0.557,0.586", help="task@x,y,r for the GIF (default: a solving action of an unseen template)")
     ap.add_argument("--out", default="out/results/phyre")

@@ -1,6 +1,7 @@
 """Checkpoints carry everything needed to rebuild a model: registry name, config, weights, history."""
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import Any
@@ -41,18 +42,23 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     return ckpt
 
 
-def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", integrator: Any = None) -> nn.Module:
+def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", integrator: Any = None,
+               step_size: float | None = None) -> nn.Module:
     """Rebuilds a model from its checkpoint alone (config inside), in eval mode.
 
     ``integrator`` (an ``IntegratorConfig``) replaces the checkpoint's at test time, e.g. a coarser step for
-    cheaper rollouts or a finer one for backward integration; a model without one refuses by name."""
+    cheaper rollouts or a finer one for backward integration; ``step_size`` replaces only the step of the
+    checkpoint's (or ``integrator``'s) method. A model without an integrator refuses either by name."""
     import nff_vision.domains  # noqa: F401 - registers every model
 
     ckpt = read_checkpoint(path)
     model = create_model(ckpt["model_name"], ckpt["model_config"])
     model.load_state_dict(ckpt["state_dict"])
-    if integrator is not None:
+    if integrator is not None or step_size is not None:
         if not hasattr(model, "integrator"):
-            raise ValueError(f"{path}: {type(model).__name__} is a discrete transition model; it has no integrator")
-        model.integrator = integrator
+            raise ValueError(f"{path}: {type(model).__name__} is a discrete transition model (one learned step "
+                             "per frame); it has no integrator and no integration step to set")
+        model.integrator = integrator if integrator is not None else model.integrator
+        if step_size is not None:
+            model.integrator = dataclasses.replace(model.integrator, step_size=step_size)
     return model.to(device).eval()

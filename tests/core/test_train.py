@@ -53,9 +53,14 @@ def test_load_model_replaces_the_integrator_at_test_time_or_refuses_by_name(tmp_
     save_checkpoint(tmp_path / "nff.pt", nff)
     assert load_model(tmp_path / "nff.pt").integrator == IntegratorConfig("euler", 0.001)
     assert load_model(tmp_path / "nff.pt", integrator=IntegratorConfig.parse("verlet:0.05")).integrator.method == "verlet"
+    assert load_model(tmp_path / "nff.pt", step_size=0.01).integrator == IntegratorConfig("euler", 0.01)
+    both = load_model(tmp_path / "nff.pt", integrator=IntegratorConfig("rk4", 0.1), step_size=0.2).integrator
+    assert both == IntegratorConfig("rk4", 0.2)
     save_checkpoint(tmp_path / "in.pt", create_model("interaction_network", {}))
     with pytest.raises(ValueError, match="in.pt: .*discrete transition model"):
         load_model(tmp_path / "in.pt", integrator=IntegratorConfig("rk4", 0.1))
+    with pytest.raises(ValueError, match="in.pt: .*no integration step to set"):
+        load_model(tmp_path / "in.pt", step_size=0.1)
 
 
 def test_per_segment_mse_counts_only_valid_objects():

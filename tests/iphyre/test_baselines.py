@@ -106,6 +106,6 @@ def test_planner_refuses_an_integration_step_for_a_discrete_model(support_data, 
 
     model = baseline("interaction_network")
     save_checkpoint(tmp_path / "in.pt", model)
-    with pytest.raises(ValueError, match="has no integration step"):
+    with pytest.raises(ValueError, match="no integration step to set"):
         P.run(tmp_path / "in.pt", tmp_path / "plan", P.PlanConfig(candidates=4, rounds=1, trials=1, games="support",
                                                                   step_size=0.02), progress=False)

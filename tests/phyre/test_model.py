@@ -1,4 +1,6 @@
 """The vision NFF: rigid mask motion, gravity, and a brief training against "nothing moves"."""
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -97,3 +99,34 @@ def test_held_out_evaluation_needs_a_checkpoint_that_records_its_held_out_tasks(
     task = one_template.entries[0]["task"]
     save_checkpoint(ckpt, model, meta={"val_task_ids": [task]})
     assert api.held_out_shards(ckpt, one_template) == [0]
+
+
+def test_coulomb_friction_is_bounded_by_the_normal_force_and_free_friction_is_not():
+    from nff_vision.domains.phyre.model import pair_acceleration
+
+    raw = torch.tensor([[-2.0, 50.0, 0.0], [1.0, -50.0, 0.0], [0.3, 0.2, 0.0]])
+    angle = torch.tensor([0.3, 1.9, -2.4])
+    normal = torch.stack([angle.cos(), angle.sin()], -1)
+    tangent = torch.stack([-normal[:, 1], normal[:, 0]], -1)
+    for mu in (0.4, 1.0):
+        cfg = PhyreNFFConfig(friction="coulomb", friction_max=mu)
+        a = pair_acceleration(raw, normal, tangent, cfg)
+        f_n, f_t = (a * normal).sum(-1), (a * tangent).sum(-1)
+        expected_n = torch.nn.functional.softplus(raw[:, 0]) * cfg.force_scale
+        torch.testing.assert_close(f_n, expected_n)
+        assert bool((f_t.abs() <= mu * f_n + 1e-6).all())
+        torch.testing.assert_close(f_t[:2].abs(), mu * f_n[:2], rtol=1e-4, atol=1e-6)  # saturated: tanh(±50)
+        assert f_t[0] > 0 > f_t[1]  # the network's sign picks the direction
+    free = pair_acceleration(raw, normal, tangent, PhyreNFFConfig())
+    assert float((free * tangent).sum(-1)[0]) == pytest.approx(50.0 * PhyreNFFConfig().force_scale, rel=1e-5)
+    capped = pair_acceleration(torch.tensor([[1e4, 50.0, 0.0], [0.0, 0.0, 0.0]]), normal[:2], tangent[:2],
+                               PhyreNFFConfig(friction="coulomb", accel_max=100.0))
+    f_n = (capped * normal[:2]).sum(-1)
+    assert float(f_n[0]) == pytest.approx(100.0, rel=1e-5)  # saturated at accel_max
+    assert float(f_n[1]) == pytest.approx(100.0 * math.tanh(math.log(2) * 2.0 / 100.0), rel=1e-5)  # ≈ unchanged
+    with pytest.raises(ValueError, match="accel_max"):
+        PhyreNFFConfig(accel_max=-1.0)
+    with pytest.raises(ValueError, match="friction must be one of"):
+        PhyreNFFConfig(friction="viscous")
+    with pytest.raises(ValueError, match="friction_max"):
+        PhyreNFFConfig(friction="coulomb", friction_max=0.0)

@@ -184,12 +184,7 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
         raise ValueError(f"shard must be i/n with 0 <= i < n, got {i}/{n}")
     from ...core.checkpoint import load_model
 
-    model = load_model(ckpt)
-    if cfg.step_size and not hasattr(model, "integrator"):
-        raise ValueError(f"{ckpt}: {type(model).__name__} steps once per frame and has no integration step to set; "
-                         "plan it with step_size 0")
-    if cfg.step_size:
-        model.integrator = dataclasses.replace(model.integrator, step_size=cfg.step_size)
+    model = load_model(ckpt, step_size=cfg.step_size or None)  # step_size 0: the checkpoint's own step
     out_dir = Path(out_dir)
     for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):
         path = out_dir / f"{game}.json"

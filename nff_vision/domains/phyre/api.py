@@ -77,11 +77,7 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
     model = create_model(exp.model, exp.model_config).to(device).attach(bank.build())
     meta = {**(meta or {}), "experiment": to_dict(exp)}
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta)
-    final = Path(out_dir) / "model.pt"
-    model.force.bank = None  # data, not model: rebuilt from whatever scenes the model is applied to
-    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
-                    meta={**meta, "n_train": len(tr), "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1])})
-    return final
+    return save_best(out_dir, hist, {"n_train": len(tr)})  # the mask bank is data, not model: not saved
 
 
 @torch.no_grad()
@@ -244,17 +240,19 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
             "val_task_ids": [ds.entries[i]["task"] for i in val_idx], "n_train": len(tr),
             "solved_fraction": float((tr.ctx["status"] > 0).float().mean())}
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta, loss_fn=classifier_loss)
-    return save_best_classifier(out_dir, hist)
+    return save_best(out_dir, hist)
 
 
-def save_best_classifier(out_dir: str | os.PathLike, hist: dict) -> Path:
-    """Writes ``out_dir/model.pt``: the weights of the epoch with the lowest validation loss (``best.pt``:
-    a classifier overfits its training tasks within a few epochs), with the run's history and meta."""
+def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) -> Path:
+    """Writes ``out_dir/model.pt``: the weights of the epoch with the lowest validation loss (``best.pt``),
+    with the run's history, its meta plus ``meta``, and ``selected_epoch``. A classifier overfits its training
+    tasks within a few epochs; the NFF's rare runaway batches can set it back late in a run."""
     best = read_checkpoint(Path(out_dir) / "best.pt")
     model = create_model(best["model_name"], best["model_config"])
     model.load_state_dict(best["state_dict"])
     final = Path(out_dir) / "model.pt"
-    meta = {**best["meta"], "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1]), "selected_epoch": best["epoch"]}
+    meta = {**best["meta"], **(meta or {}), "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1]),
+            "selected_epoch": best["epoch"]}
     save_checkpoint(final, model, train_config=best["train_config"], history=hist, meta=meta)
     return final
 

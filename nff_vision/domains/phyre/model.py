@@ -29,6 +29,7 @@ from .states import MaskBank
 N_COLORS = 6  # red, green, blue, purple, gray, black
 N_WALLS = contact.N_WALLS  # bottom, top, left, right
 PAIR_FEATURES = 20  # relative position, contact gap/normal/arm, contact velocity, both orientations
+FRICTION_LAWS = ("free", "coulomb")
 
 
 @dataclasses.dataclass
@@ -46,11 +47,46 @@ class PhyreNFFConfig:
     # the network's outputs are multiplied by this (scene units / s²): contacts stop objects moving at
     # ~0.5 scene units / s within ``contact_margin``, ~10x gravity, so unit outputs are contact-sized
     force_scale: float = 2.0
+    # "free": the tangential (friction) term is the network's output, unbounded (as trained until 2026-12-16);
+    # "coulomb": it is bounded by the normal term, |f_t| <= friction_max * f_n (Coulomb's law; the network
+    # picks the coefficient in [-friction_max, friction_max] per pair through a tanh)
+    friction: str = "free"
+    friction_max: float = 1.0
+    # > 0: each pair's repulsion and free torque saturate smoothly at this (scene units / s², a * tanh(x / a));
+    # 0 = unbounded (as trained until 2026-12-16). Stopping a ball at 1 scene unit / s within one 1/60-s phyre
+    # step takes 60, so 100 only removes the runaway contacts that blow up a rollout at a coarse step
+    accel_max: float = 0.0
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
     def __post_init__(self) -> None:
         self.channels = tuple(self.channels)
+        if self.friction not in FRICTION_LAWS:
+            raise ValueError(f"friction must be one of {FRICTION_LAWS}, got {self.friction!r}")
+        if not self.friction_max > 0:
+            raise ValueError(f"friction_max must be > 0, got {self.friction_max}")
+        if not self.accel_max >= 0:
+            raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
+
+
+def saturate(x: torch.Tensor, limit: float) -> torch.Tensor:
+    """``limit * tanh(x / limit)``: ``x`` where small, never beyond ``±limit``; ``x`` itself for ``limit = 0``."""
+    return limit * torch.tanh(x / limit) if limit > 0 else x
+
+
+def pair_acceleration(raw: torch.Tensor, normal: torch.Tensor, tangent: torch.Tensor,
+                      cfg: PhyreNFFConfig) -> torch.Tensor:
+    """``[P, 2]`` contact acceleration of each pair from its DeepONet term ``raw`` ``[P, >=2]``: a repulsion
+    ``f_n = softplus(raw_0) * force_scale >= 0`` along the unit ``normal`` ``[P, 2]`` plus friction along
+    ``tangent`` ``[P, 2]``, either free (``raw_1 * force_scale``) or Coulomb-bounded
+    (``f_n * friction_max * tanh(raw_1)``, so ``|f_t| <= friction_max * f_n``). With ``accel_max`` the
+    repulsion saturates there."""
+    f_n = saturate(torch.nn.functional.softplus(raw[:, :1]) * cfg.force_scale, cfg.accel_max)
+    if cfg.friction == "coulomb":
+        f_t = f_n * cfg.friction_max * torch.tanh(raw[:, 1:2])
+    else:
+        f_t = raw[:, 1:2] * cfg.force_scale
+    return f_n * normal + f_t * tangent
 
 
 class PhyreForce(nn.Module):
@@ -153,9 +189,10 @@ class PhyreForce(nn.Module):
         B, N = obj["rho"].shape
         b, qi, n, arm = pr["b"], pr["q"], pr["normal"], pr["arm"]
         scale = self.cfg.force_scale
-        a = torch.nn.functional.softplus(raw[:, :1]) * scale * n + raw[:, 1:2] * scale * pr["tangent"]  # [P, 2]
+        a = pair_acceleration(raw, n, pr["tangent"], self.cfg)  # [P, 2]
         m_over_i = (ctx["area"] / ctx["inertia"])[b, qi]
-        alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0]) + raw[:, 2] * scale / obj["rho"][b, qi]
+        free_torque = saturate(raw[:, 2] * scale, self.cfg.accel_max) / obj["rho"][b, qi]
+        alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0]) + free_torque
         per_pair = torch.cat([a, alpha[:, None]], -1)
         acc = per_pair.new_zeros(B * N, 3).index_add_(0, b * N + qi, per_pair).view(B, N, 3)
         acc = acc + torch.stack([torch.zeros_like(self.gravity), self.gravity, torch.zeros_like(self.gravity)])
