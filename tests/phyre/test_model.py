@@ -65,6 +65,9 @@ def test_brief_training_beats_nothing_moves_on_held_out_actions(one_template, tm
         return Shard(shard.path, {k: (v[ks] if v.ndim and len(v) == len(shard) else v) for k, v in shard.arrays.items()})
 
     ckpt = api.train_on_shards([sub(np.arange(8))], tmp_path / "run", exp, progress=False)
+    from nff_vision.core.checkpoint import read_checkpoint
+
+    assert read_checkpoint(ckpt)["meta"]["selected_epoch"] == 20  # the validated epoch's weights (the last here)
     model = load_model(ckpt).eval()
     res = api.evaluate_shard(model, sub(np.arange(8, 12)))
     err, still = res["center_err"][:, 1], res["center_err_static"][:, 1]
@@ -130,3 +133,17 @@ def test_coulomb_friction_is_bounded_by_the_normal_force_and_free_friction_is_no
         PhyreNFFConfig(friction="viscous")
     with pytest.raises(ValueError, match="friction_max"):
         PhyreNFFConfig(friction="coulomb", friction_max=0.0)
+
+
+def test_training_stopped_before_any_validated_epoch_still_writes_its_weights(one_template, tmp_path):
+    """A time budget that ends inside the first epoch leaves no best.pt: model.pt holds the weights as they are."""
+    from nff_vision.core.checkpoint import load_model, read_checkpoint
+
+    exp = api.load_experiment(None, ["train.epochs=2", "train.batch_size=16", "model.hidden=16",
+                                     "train.max_minutes=1e-6"])
+    exp.val_tasks = 0
+    ckpt = api.train_on_shards([one_template.shard(0)], tmp_path / "run", exp, progress=False)
+    assert not (tmp_path / "run" / "best.pt").exists()
+    ck = read_checkpoint(ckpt)
+    assert "selected_epoch" not in ck["meta"] and ck["history"]["resume_at"] == [0, 1]
+    assert load_model(ckpt).integrator.method == "euler"  # the paper's default, as configured

@@ -77,7 +77,13 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
     model = create_model(exp.model, exp.model_config).to(device).attach(bank.build())
     meta = {**(meta or {}), "experiment": to_dict(exp)}
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta)
-    return save_best(out_dir, hist, {"n_train": len(tr)})  # the mask bank is data, not model: not saved
+    if (Path(out_dir) / "best.pt").exists():
+        return save_best(out_dir, hist, {"n_train": len(tr)})  # the mask bank is data, not model: not saved
+    final = Path(out_dir) / "model.pt"  # stopped for time before any epoch was validated: the weights as they are
+    model.force.bank = None
+    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
+                    meta={**meta, "n_train": len(tr), "wall_s": train_wall_s(hist)})
+    return final
 
 
 @torch.no_grad()
@@ -243,6 +249,11 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
     return save_best(out_dir, hist)
 
 
+def train_wall_s(hist: dict) -> float:
+    """Training wall time of ``fit``'s history, also when it stopped inside its first epoch."""
+    return hist["stopped_wall_s"] if "stopped_wall_s" in hist else hist["wall_s"][-1]
+
+
 def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) -> Path:
     """Writes ``out_dir/model.pt``: the weights of the epoch with the lowest validation loss (``best.pt``),
     with the run's history, its meta plus ``meta``, and ``selected_epoch``. A classifier overfits its training
@@ -251,7 +262,7 @@ def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) 
     model = create_model(best["model_name"], best["model_config"])
     model.load_state_dict(best["state_dict"])
     final = Path(out_dir) / "model.pt"
-    meta = {**best["meta"], **(meta or {}), "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1]),
+    meta = {**best["meta"], **(meta or {}), "wall_s": train_wall_s(hist),
             "selected_epoch": best["epoch"]}
     save_checkpoint(final, model, train_config=best["train_config"], history=hist, meta=meta)
     return final
