@@ -57,6 +57,11 @@ def named_runs(specs: list[str]) -> list[tuple[str, str]]:
     return runs
 
 
+def ablation_command(script: str, runs: list[str], *extra: str) -> str:
+    """How an ablation script was called: ``python scripts/<script> --run "NAME=CKPT" ... <extra>``."""
+    return " ".join([f"python scripts/{script}", *(f'--run "{r}"' for r in runs), *(e for e in extra if e)])
+
+
 def publish(results: str | os.PathLike | None, name: str, lines: list[str]) -> None:
     """Prints a rendered section and, unless ``results`` is empty, writes it between ``name``'s markers."""
     block = "\n".join(lines)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.io import write_json
-from nff_vision.report import ablation_parser, machine, named_runs, publish
+from nff_vision.report import ablation_command, ablation_parser, machine, named_runs, publish
 from nff_vision.runtime import configure
 
 
@@ -43,7 +43,7 @@ def main() -> None:
     runs = named_runs(args.run)
     evals = {name: evaluate(ckpt, args.data, baseline=False) for name, ckpt in runs}
     write_json(args.out, evals)
-    cmd = "python scripts/iphyre_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
+    cmd = ablation_command("iphyre_ablation.py", args.run)
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
              "this run on the same plays, less each row's diverged ones; RMSE ± SEM / FPE / R over moving objects' "
              "centres; paper NFF within "

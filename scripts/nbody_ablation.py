@@ -12,7 +12,7 @@ import datetime
 
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.io import write_json
-from nff_vision.report import ablation_parser, machine, named_runs, publish
+from nff_vision.report import ablation_command, ablation_parser, machine, named_runs, publish
 from nff_vision.runtime import configure
 
 PAPER = "| paper's NFF | Euler 1e-3 (Table 2), force, 5-frame MSE | 5000 | — | 0.097 | 0.525 | 1.226 | 1.418 | 0.067 | 0.140 |"
@@ -47,8 +47,8 @@ def main() -> None:
     runs = named_runs(args.run)
     res = {name: {"evaluate": evaluate(ckpt, args.data), "plan": plan(ckpt, args.data)} for name, ckpt in runs}
     write_json(args.out, res)
-    cmd = "python scripts/nbody_ablation.py " + " ".join(f'--run "{r}"' for r in args.run) + (
-        f" --section {args.section}" if args.section != "nbody-ablation" else "")
+    cmd = ablation_command("nbody_ablation.py", args.run,
+                           f"--section {args.section}" if args.section != "nbody-ablation" else "")
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
              "this run on the same 200 trajectories per split; RMSE ± SEM over positions; planning MSE over "
              "positions and velocities of the state recovered at t = 0 from step 50):", "",

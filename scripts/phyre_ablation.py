@@ -18,7 +18,7 @@ from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.phyre import api
 from nff_vision.domains.phyre.dataset import PhyreDataset
 from nff_vision.io import read_json, write_json
-from nff_vision.report import ablation_parser, machine, named_runs, publish
+from nff_vision.report import ablation_command, ablation_parser, machine, named_runs, publish
 from nff_vision.runtime import configure
 
 FRAMES = (1, 4, 16)  # seconds after the ball is placed
@@ -75,8 +75,7 @@ def main() -> None:
         write_json(args.out, res)
     first = res[runs[0][0]]
     base = {k: " / ".join(f"{first[k]['center_err_static_median'][t]:.0f}" for t in FRAMES) for k in first}
-    cmd = (f"python scripts/phyre_ablation.py " + " ".join(f'--run "{r}"' for r in args.run)
-           + f" --data {args.data} --test-data {args.test_data}")
+    cmd = ablation_command("phyre_ablation.py", args.run, f"--data {args.data} --test-data {args.test_data}")
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in this "
              f"run from the initial scenes only: within-template = the {first['within']['rollouts']} rollouts of the "
              f"{len(within)} tasks that every run's training held out; cross-template = the "

@@ -20,3 +20,13 @@ def test_replace_section_names_missing_markers(tmp_path):
     doc.write_text("no markers\n")
     with pytest.raises(ValueError, match="no <!-- c:begin -->"):
         replace_section(doc, "c", "x")
+
+
+def test_ablation_command_quotes_each_run_and_skips_empty_extras():
+    from nff_vision.report import ablation_command, named_runs
+
+    runs = ["shipped=models/nbody/nff.pt", "long run=runs/x/model.pt"]
+    assert named_runs(runs) == [("shipped", "models/nbody/nff.pt"), ("long run", "runs/x/model.pt")]
+    assert ablation_command("nbody_ablation.py", runs, "", "--section nbody-5000") == (
+        'python scripts/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "long run=runs/x/model.pt" '
+        "--section nbody-5000")
