@@ -57,6 +57,12 @@ def named_runs(specs: list[str]) -> list[tuple[str, str]]:
     return runs
 
 
+def epochs_run(ck: dict) -> int:
+    """Epochs a checkpoint's training ran (``read_checkpoint``'s dict; 0 when it records no history)."""
+    hist = ck.get("history", {})
+    return hist["epoch"][-1] if hist.get("epoch") else 0
+
+
 def ablation_command(script: str, runs: list[str], *extra: str) -> str:
     """How an ablation script was called: ``python scripts/<script> --run "NAME=CKPT" ... <extra>``."""
     return " ".join([f"python scripts/{script}", *(f'--run "{r}"' for r in runs), *(e for e in extra if e)])

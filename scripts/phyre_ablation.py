@@ -18,7 +18,7 @@ from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.phyre import api
 from nff_vision.domains.phyre.dataset import PhyreDataset
 from nff_vision.io import read_json, write_json
-from nff_vision.report import ablation_command, ablation_parser, machine, named_runs, publish
+from nff_vision.report import ablation_command, ablation_parser, epochs_run, machine, named_runs, publish
 from nff_vision.runtime import configure
 
 FRAMES = (1, 4, 16)  # seconds after the ball is placed
@@ -50,8 +50,7 @@ def cells(r: dict) -> str:
 
 def row(name: str, ckpt: str, res: dict) -> str:
     ck = read_checkpoint(ckpt)
-    hist, meta = ck.get("history", {}), ck.get("meta", {})
-    epochs = hist["epoch"][-1] if hist.get("epoch") else "?"
+    meta, epochs = ck.get("meta", {}), epochs_run(ck)
     wall = meta.get("wall_s")
     kept = f" (weights of epoch {meta['selected_epoch']})" if meta.get("selected_epoch", epochs) != epochs else ""
     train = f"{meta.get('n_train', '?')} rollouts, {epochs} epochs{kept}, {wall / 60:.0f} min" if wall else "?"

@@ -24,7 +24,7 @@ from nff_vision.domains.phyre import api, field, viz
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import atomic_path, write_json
-from nff_vision.report import machine, peak_rss_gib, replace_section
+from nff_vision.report import epochs_run, machine, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,11 +42,6 @@ def table(res: dict[str, dict]) -> str:
             cells = [f"{r[key][t]:.{dec}f}" + (f" ({r[base][t]:.{dec}f})" if base else "") for t in FRAMES]
             lines.append(f"| {name}, {r['rollouts']} rollouts | {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def epochs_run(ck: dict) -> int:
-    hist = ck.get("history", {})
-    return hist["epoch"][-1] if hist.get("epoch") else 0
 
 
 def contact_words(mc: dict) -> str:

@@ -30,3 +30,10 @@ def test_ablation_command_quotes_each_run_and_skips_empty_extras():
     assert ablation_command("nbody_ablation.py", runs, "", "--section nbody-5000") == (
         'python scripts/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "long run=runs/x/model.pt" '
         "--section nbody-5000")
+
+
+def test_epochs_run_reads_the_history_or_zero():
+    from nff_vision.report import epochs_run
+
+    assert epochs_run({"history": {"epoch": [1, 2, 20]}}) == 20
+    assert epochs_run({"history": {"epoch": []}}) == 0 and epochs_run({}) == 0
