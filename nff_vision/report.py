@@ -48,12 +48,13 @@ def replace_section(path: str | os.PathLike, name: str, block: str) -> None:
         tmp.write_text(new)
 
 
-def named_runs(specs: list[str]) -> list[tuple[str, str]]:
-    """``["NAME=CKPT", ...]`` (the ablation scripts' ``--run``) as ``[(name, ckpt), ...]``; bad ones named."""
+def named_runs(specs: list[str], flag: str = "--run NAME=CKPT") -> list[tuple[str, str]]:
+    """``["NAME=CKPT", ...]`` (the ablation scripts' ``--run``; ``flag`` names the option in errors) as
+    ``[(name, ckpt), ...]``; bad ones named."""
     runs = [tuple(s.split("=", 1)) for s in specs]
     bad = [s for s, r in zip(specs, runs) if len(r) != 2 or not all(r)]
     if bad:
-        raise SystemExit(f"--run takes NAME=CKPT, got {bad}")
+        raise SystemExit(f"{flag.split()[0]} takes {flag.split()[-1]}, got {bad}")
     return runs
 
 

@@ -4,11 +4,12 @@
         --classifier models/phyre/classifier.pt --classifier-log runs/phyre_classifier.err \
         --card models/phyre/classifier_README.md
 
-Merges the planning records of ``--plan`` (a finished ``nff phyre plan`` run) into AUCCESS per ranking,
-scores the classifier and the analytic scorer on real and NFF-predicted rollouts of held-out tasks
-(within-template: the tasks the classifier's training held out; cross-template: the test-template set),
-keeps the JSON under out/results/phyre_plan/, and rewrites the text between ``<!-- phyre-plan:begin -->``
-and ``<!-- phyre-plan:end -->`` of docs/RESULTS.md.
+Merges the planning records of ``--plan`` (a finished ``nff phyre plan`` run, cross- or within-template)
+into AUCCESS per ranking, scores the classifier and the analytic scorer on real and NFF-predicted rollouts
+of held-out tasks (the training tasks the classifier's training held out, and ``--test-data``: the fold's
+test tasks), keeps the JSON under out/results/<section>/, and rewrites the text between
+``<!-- <section>:begin -->`` and ``<!-- <section>:end -->`` of docs/RESULTS.md (``--section``: phyre-plan
+for the cross-template fold, phyre-plan-within for the within-template one).
 """
 from __future__ import annotations
 
@@ -21,16 +22,26 @@ from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.phyre import api, plan
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.io import atomic_path, write_json
-from nff_vision.report import machine, peak_rss_gib, replace_section
+from nff_vision.report import machine, named_runs, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER = {"NFF (paper)": 49.22, "RPIN (paper)": 36.58, "DQN (paper)": 30.96, "random (paper, ≈)": 11.5}
+PAPER = {"ball_cross_template": {"NFF (paper)": 49.22, "RPIN (paper)": 36.58, "DQN (paper)": 30.96,
+                                  "random (paper, ≈)": 11.5},
+         "ball_within_template": {"RPIN (RPIN paper)": 86.57}}  # the NFF paper reports cross-template only
+SETUP_WORDS = {"ball_cross_template": ("Cross-template", "its 5 test templates"),
+               "ball_within_template": ("Within-template", "its 25 templates")}
+# the two held-out sets the scorers are judged on: tasks held out of training, and the fold's test tasks
+SCORER_SETS = {"ball_cross_template": ("within-template", "cross-template"),
+               "ball_within_template": ("within-template, held-out training tasks", "within-template, test tasks")}
+ROLLOUT_WORDS = {"true": "real rollouts", "nff": "NFF-predicted rollouts", "both": "real and NFF-predicted rollouts"}
 NAMES = {"random": "random order of the same candidates", "analytic": "NFF rollouts + analytic goal scorer",
          "classifier": "NFF rollouts + rollout classifier"}
 
 
-def plan_table(res: dict) -> str:
+def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
+    """AUCCESS rows of ``res`` (``plan.merge``), then ``extra`` rows (label, one ranking's merged numbers)."""
+    setup, fold = res["config"]["setup"], res["config"]["fold"]
     lines = ["| ranking | AUCCESS (ours) | AUCCESS by phyre.Evaluator | solved at 1st attempt (%) | solved within 100 (%) |",
              "| --- | --- | --- | --- | --- |"]
     for key, label in NAMES.items():
@@ -38,9 +49,28 @@ def plan_table(res: dict) -> str:
             r = res[key]
             lines.append(f"| {label} | {r['auccess']:.2f} | {r['auccess_phyre']:.2f} | {r['solved_at_1']:.1f} | "
                          f"{r['solved_at_100']:.1f} |")
-    lines.append("| paper, cross fold 1 (all 500 test tasks, 10,000 candidates) | " + "; ".join(
-        f"{k} {v}" for k, v in PAPER.items()) + " | | | |")
+    for label, r in extra:
+        lines.append(f"| {label} | {r['auccess']:.2f} | {r['auccess_phyre']:.2f} | {r['solved_at_1']:.1f} | "
+                     f"{r['solved_at_100']:.1f} |")
+    lines.append(f"| paper, {SETUP_WORDS[setup][0].lower()} fold {fold} (all test tasks, 10,000 candidates) | "
+                 + "; ".join(f"{k} {v}" for k, v in PAPER[setup].items()) + " | | | |")
     return "\n".join(lines)
+
+
+def other_classifiers(specs: list[str], res: dict, worker) -> list[tuple[str, dict]]:
+    """``--also CLASSIFIER=PLAN`` runs as extra classifier rows; each must be a plan of the same tasks,
+    candidates and seed (so its random and analytic rankings repeat this one's exactly)."""
+    rows = []
+    for ckpt, plan_dir in named_runs(specs, "--also CLASSIFIER=PLAN"):
+        other = plan.merge(plan_dir, worker)
+        same = other["config"] == res["config"] and other["tasks"] == res["tasks"]
+        if not same or any(other[k]["auccess"] != res[k]["auccess"] for k in ("random", "analytic")):
+            raise SystemExit(f"{plan_dir} is not a plan of the same tasks and candidates as the main one "
+                             f"(config {other['config']} vs {res['config']})")
+        source = read_checkpoint(ckpt)["meta"]["experiment"].get("rollouts", "true")
+        rows.append((f"NFF rollouts + rollout classifier trained on {ROLLOUT_WORDS[source]} (`{ckpt}`, plan "
+                     f"`{plan_dir}`)", other["classifier"]))
+    return rows
 
 
 def scorer_table(scores: dict) -> str:
@@ -58,30 +88,45 @@ def scorer_table(scores: dict) -> str:
 def classifier_line(ckpt: Path, rss: float | None) -> str:
     ck = read_checkpoint(ckpt)
     meta, tc, mc, hist = ck["meta"], ck["train_config"], ck["model_config"], ck["history"]
+    source = meta["experiment"].get("rollouts", "true")
+    by = f" (predicted by `{meta['experiment']['nff']}`)" if source != "true" else ""
     return (f"`{ckpt}`: divided space-time attention, {mc['depth']} blocks of dim {mc['dim']}, {mc['heads']} heads, "
             f"{mc['resolution']}² frames in {mc['patch']}² patches, {len(range(0, mc['frames'], mc['frame_stride']))} "
-            f"of the {mc['frames']} frames; weights of epoch {meta.get('selected_epoch', '?')} (lowest validation loss); trained from scratch on {meta['n_train']} real rollouts of {meta['train_tasks']} tasks "
+            f"of the {mc['frames']} frames; weights of epoch {meta.get('selected_epoch', '?')} (lowest validation loss); "
+            f"trained from scratch on {meta['n_train']} {ROLLOUT_WORDS[source]} of {meta['train_tasks']} tasks{by} "
             f"({100 * meta['solved_fraction']:.0f} % solved), {hist['epoch'][-1]} epochs, batch {tc['batch_size']}, "
             f"Adam {tc['lr']} cosine to {tc['lr_min']}, mirrored rollouts as augmentation; "
             f"{meta['wall_s'] / 60:.0f} min wall" + ("" if rss is None else f", peak memory {rss:.2f} GiB"))
 
 
-def render(res: dict, scores: dict, args, rss_c, rss_p) -> str:
+def prediction_line(ev: dict, test_data: str, at=(1, 4, 16)) -> str:
+    """The NFF's prediction error on the test tasks (``api.evaluate``) at ``at`` seconds, in one sentence."""
+    pick = lambda key, fmt: " / ".join(format(ev[key][t], fmt) for t in at)  # noqa: E731
+    return (f"The NFF on the {ev['rollouts']} test rollouts of `{test_data}`: median centre error "
+            f"{pick('center_err_median', '.0f')} px at {' / '.join(map(str, at))} s (\"nothing moves\" "
+            f"{pick('center_err_static_median', '.0f')}), mean mask IoU {pick('iou', '.2f')}, diverged "
+            f"{pick('diverged', '.0%')}.")
+
+
+def render(res: dict, scores: dict, args, rss_c, rss_p, extra=(), ev: dict | None = None) -> str:
     cfg = res["config"]
     tpt = cfg["tasks_per_template"]
-    which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of its 5 test templates"
+    name, templates = SETUP_WORDS[cfg["setup"]]
+    which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of {templates}"
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
-`nff phyre plan --candidates {cfg['candidates']} --tasks-per-template {tpt} --out {args.plan}`
-(NFF `{args.nff}`, classifier {classifier_line(Path(args.classifier), rss_c)}).
+`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier} --out {args.plan}`
+(classifier {classifier_line(Path(args.classifier), rss_c)}).
 
-Cross-template fold 1, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's
+{name} fold {cfg['fold']}, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's
 100k cache per task ({res['valid_candidates_mean']:.0f} valid on average), ranked, and submitted in order to
 the real simulator until solved or 100 valid attempts. All rankings see the same candidates and tasks in the
 same run. {res['wall_s_per_task']:.1f} s per task on this machine, {res['score_s_per_task']:.1f} s of it
 predicting and scoring{'' if rss_p is None else f'; peak memory {rss_p:.2f} GiB'}.
 
-{plan_table(res)}
+{plan_table(res, extra)}
+
+{prediction_line(ev, args.test_data)}
 
 Scorers on held-out rollouts (the real simulator's label; the analytic scorer's "probability" is a
 logistic of its score, so its Brier and ECE say little):
@@ -90,20 +135,23 @@ logistic of its score, so its Brier and ECE say little):
 
 
 def card(args, scores: dict, rss: float | None) -> str:
-    return f"""# Model card: PHYRE rollout classifier (`models/phyre/classifier.pt`)
+    source = read_checkpoint(args.classifier)["meta"]["experiment"].get("rollouts", "true")
+    limits = {"true": "trained on real rollouts only; applied to the NFF's predicted rollouts, whose long-horizon "
+                      "errors (see the NFF's card) it has never seen",
+              "nff": "it knows the outcome only through the NFF named above; with another NFF, retrain it",
+              "both": "half of what it saw is the NFF named above predicting; with another NFF, retrain it"}[source]
+    return f"""# Model card: PHYRE rollout classifier (`{args.classifier}`)
 
 - **What it is**: `phyre_classifier` — TimeSformer-style success classifier built from timm `Block`s:
   each block attends over time for every patch, then over the patches of each frame with a CLS token per
   frame. Input: 6 colour-coverage channels rendered from object masks moved by rigid motions
   (`domains/phyre/frames.py`), so real and NFF-predicted rollouts are drawn the same way.
-- **Training**: `nff phyre train-classifier --config models/phyre/classifier.json --out runs/phyre_classifier`
-  — {classifier_line(Path(args.classifier), rss)}.
+- **Training**: `{args.train_cmd}` — {classifier_line(Path(args.classifier), rss)}.
 - **Metrics** (`{args.cmd}`):
 
 {scorer_table(scores)}
 
-- **Limits**: trained on real rollouts only; applied to the NFF's predicted rollouts, whose long-horizon
-  errors (see models/phyre/README.md) it has never seen. No pretrained weights (none can be downloaded here).
+- **Limits**: {limits}. No pretrained weights (none can be downloaded here).
 """
 
 
@@ -117,29 +165,46 @@ def main() -> None:
     ap.add_argument("--classifier-log", default=None)
     ap.add_argument("--data", default="data/generated/phyre/ball_cross_template_fold1")
     ap.add_argument("--test-data", default="data/generated/phyre/ball_cross_template_fold1_test")
-    ap.add_argument("--out", default="out/results/phyre_plan")
+    ap.add_argument("--section", default="phyre-plan", help="the RESULTS section (phyre-plan-within: within-template)")
+    ap.add_argument("--out", default=None, help="default out/results/<section>")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
     ap.add_argument("--card", default=None)
-    ap.add_argument("--reuse", action="store_true", help="reuse out/scorers.json if newer than the classifier")
+    ap.add_argument("--train-cmd", default="nff phyre train-classifier --config models/phyre/classifier.json "
+                                           "--out runs/phyre_classifier", help="how the classifier was trained (card)")
+    ap.add_argument("--also", nargs="*", default=[], metavar="CLASSIFIER=PLAN",
+                    help="other classifiers' plans of the same tasks, as extra rows")
+    ap.add_argument("--reuse", action="store_true",
+                    help="reuse out/scorers.json and out/evaluate.json if newer than the classifier and the NFF")
     args = ap.parse_args()
     args.cmd = (f"python scripts/phyre_plan_results.py --plan {args.plan} --nff {args.nff} --classifier {args.classifier} "
-                f"--data {args.data} --test-data {args.test_data}")
-    out = Path(args.out)
+                f"--data {args.data} --test-data {args.test_data}"
+                + ("" if args.section == "phyre-plan" else f" --section {args.section}")
+                + "".join(f" --also {a}" for a in args.also))
+    out = Path(args.out or f"out/results/{args.section.replace('-', '_')}")
     out.mkdir(parents=True, exist_ok=True)
     with PhyreWorker() as w:
         res = plan.merge(args.plan, w)
+        extra = other_classifiers(args.also, res, w)
     write_json(out / "plan.json", res)
     cached = out / "scorers.json"
+    held, test = SCORER_SETS[res["config"]["setup"]]
     if args.reuse and cached.exists() and cached.stat().st_mtime > Path(args.classifier).stat().st_mtime:
         scores = json.loads(cached.read_text())
+        scores = {k: scores[k] for k in (held, test)}  # the file's keys are sorted
     else:
-        scores = {"within-template": api.evaluate_scorers(args.nff, args.classifier, args.data, held_out=True),
-                  "cross-template": api.evaluate_scorers(args.nff, args.classifier, args.test_data)}
+        scores = {held: api.evaluate_scorers(args.nff, args.classifier, args.data, held_out=True),
+                  test: api.evaluate_scorers(args.nff, args.classifier, args.test_data)}
         write_json(cached, scores)
+    cached_ev = out / "evaluate.json"
+    if args.reuse and cached_ev.exists() and cached_ev.stat().st_mtime > Path(args.nff).stat().st_mtime:
+        ev = json.loads(cached_ev.read_text())
+    else:
+        ev = api.evaluate(args.nff, args.test_data)
+        write_json(cached_ev, ev)
     rss_c, rss_p = peak_rss_gib(args.classifier_log), peak_rss_gib(args.plan_log)
-    block = render(res, scores, args, rss_c, rss_p)
+    block = render(res, scores, args, rss_c, rss_p, extra, ev)
     print(block)
-    replace_section(args.results, "phyre-plan", block)
+    replace_section(args.results, args.section, block)
     print(f"updated {args.results}")
     if args.card:
         with atomic_path(args.card) as tmp:

@@ -7,8 +7,9 @@
 Evaluates the vision NFF from the initial scenes only against the real simulator — on the tasks its
 training held out (new tasks of the training templates: within-template) and on the cross-template test
 set (templates never seen) — draws the learned force field beside the simulator's (Fig. 3(a)) and one
-true-vs-predicted rollout, keeps the JSON under out/results/phyre/, and rewrites the text between the
-``<!-- phyre:begin -->`` and ``<!-- phyre:end -->`` markers of docs/RESULTS.md.
+true-vs-predicted rollout, keeps the JSON under out/results/<section>/, and rewrites the text between the
+``<!-- <section>:begin -->`` and ``<!-- <section>:end -->`` markers of docs/RESULTS.md. ``--section
+phyre-within`` with a within-template dataset: the within-template NFF (held-out training tasks, test tasks).
 """
 from __future__ import annotations
 
@@ -22,12 +23,16 @@ import numpy as np
 from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.domains.phyre import api, field, viz
 from nff_vision.domains.phyre.bridge import PhyreWorker
+from nff_vision.domains.phyre.dataset import PhyreDataset
 from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import atomic_path, write_json
 from nff_vision.report import epochs_run, machine, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
+# the two held-out sets per setup of the training data: its held-out tasks, and --test-data
+EVAL_SETS = {"ball_cross_template": ("within-template (held-out tasks)", "cross-template (unseen templates)"),
+             "ball_within_template": ("within-template (held-out training tasks)", "within-template (test tasks)")}
 FRAMES = (1, 2, 4, 8, 16)  # seconds after the ball is placed (frames are 1 s apart)
 
 
@@ -96,7 +101,9 @@ simulator left, NFF right: `{figures['gif']}`."""
 def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | None) -> str:
     ck = read_checkpoint(ckpt)
     mc = ck["model_config"]
-    return f"""# Model card: PHYRE vision Neural Force Field (`models/phyre/nff.pt`)
+    setup = PhyreDataset(ck["meta"]["data"]).config if Path(ck["meta"]["data"]).exists() else None
+    where = f"{setup.setup} fold {setup.fold}" if setup else f"`{ck['meta']['data']}`"
+    return f"""# Model card: PHYRE vision Neural Force Field (`{ckpt}`)
 
 - **What it is**: `phyre_nff` — every object a rigid body; its 256×256 mask enters as a sparse-conv
   embedding (channels {tuple(mc['channels'])}) and as contact geometry (a signed distance field and
@@ -105,7 +112,7 @@ def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | Non
   gives each touching pair's force, read as repulsion along the normal and friction along the tangent at
   the contact point ({contact_words(mc)}), plus a free torque; gravity is learned.
   {mc['integrator']['method'].capitalize()} at {mc['integrator']['step_size']} s.
-- **Data**: the real phyre simulator, ball_cross_template fold 1 (train + dev tasks), {per_task(ck)} rollouts
+- **Data**: the real phyre simulator, {where} (train + dev tasks), {per_task(ck)} rollouts
   per task at stride 60 (frames 1 s apart), half solved where possible. `nff phyre generate`.
 - **Training**: `{train_cmd}` — {training_line(ck, rss)}.
 - **Metrics** (`{cmd}`; centre error in px and mask IoU at t seconds, "nothing moves" in brackets):
@@ -128,7 +135,9 @@ def main() -> None:
     ap.add_argument("--field-tasks", default="00000:001,00002:197,00008:277")
     ap.add_argument("--grid", type=int, default=64)
     ap.add_argument("--rollout", default="00008:277@0.646,0.557,0.586", help="task@x,y,r for the GIF (default: a solving action of an unseen template)")
-    ap.add_argument("--out", default="out/results/phyre")
+    ap.add_argument("--section", default="phyre",
+                    help="the RESULTS section, also the figures' prefix (phyre-within: the within-template NFF)")
+    ap.add_argument("--out", default=None, help="default out/results/<section>")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
     ap.add_argument("--figures", default="docs/img")
     ap.add_argument("--card", default=None, help="also write this model card (e.g. models/phyre/README.md)")
@@ -136,14 +145,14 @@ def main() -> None:
     ap.add_argument("--reuse", action="store_true", help="reuse out/evaluate.json if newer than the checkpoint")
     ap.add_argument("--train-cmd", default="nff phyre train --config models/phyre/config.json --out runs/phyre")
     a = ap.parse_args()
-    out, figs = Path(a.out), Path(a.figures)
+    out, figs = Path(a.out or f"out/results/{a.section.replace('-', '_')}"), Path(a.figures)
+    held, test = EVAL_SETS[PhyreDataset(a.data).config.setup]
     out.mkdir(parents=True, exist_ok=True)
     cached = out / "evaluate.json"
     if a.reuse and cached.exists() and cached.stat().st_mtime > Path(a.ckpt).stat().st_mtime:
         res = json.loads(cached.read_text())
     else:
-        res = {"within-template (held-out tasks)": api.evaluate(a.ckpt, a.data, held_out=True),
-               "cross-template (unseen templates)": api.evaluate(a.ckpt, a.test_data)}
+        res = {held: api.evaluate(a.ckpt, a.data, held_out=True), test: api.evaluate(a.ckpt, a.test_data)}
         write_json(cached, res)
     model = load_model(a.ckpt).eval()
     actions = field.grid_actions(a.grid, 0.2)
@@ -157,14 +166,16 @@ def main() -> None:
             fields[t] = {**field.agreement(true[valid], learned[valid]), "valid_points": int(valid.sum())}
         true_frames, pred_frames, _ = api.rollout_frames(model, w, task, viz.parse_action(act))
     write_json(out / "field.json", fields)
-    figures = {"field": str(figs / "phyre_field.png"), "gif": str(figs / "phyre_rollout.gif")}
+    prefix = a.section.replace("-", "_")
+    figures = {"field": str(figs / f"{prefix}_field.png"), "gif": str(figs / f"{prefix}_rollout.gif")}
     field.plot_fields(figures["field"], panels, a.grid)
     viz.save_frames(viz.side_by_side(to_rgb(true_frames), to_rgb(pred_frames)), figures["gif"])
-    cmd = f"python scripts/phyre_results.py --ckpt {a.ckpt} --data {a.data} --test-data {a.test_data}"
+    cmd = (f"python scripts/phyre_results.py --ckpt {a.ckpt} --data {a.data} --test-data {a.test_data}"
+           + ("" if a.section == "phyre" else f" --section {a.section} --rollout {a.rollout}"))
     rss = peak_rss_gib(a.train_log)
     block = render(Path(a.ckpt), res, fields, cmd, rss, figures)
     print(block)
-    replace_section(a.results, "phyre", block)
+    replace_section(a.results, a.section, block)
     print(f"updated {a.results}")
     if a.card:
         with atomic_path(a.card) as tmp:

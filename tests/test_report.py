@@ -27,6 +27,10 @@ def test_ablation_command_quotes_each_run_and_skips_empty_extras():
 
     runs = ["shipped=models/nbody/nff.pt", "long run=runs/x/model.pt"]
     assert named_runs(runs) == [("shipped", "models/nbody/nff.pt"), ("long run", "runs/x/model.pt")]
+    with pytest.raises(SystemExit, match="--run takes NAME=CKPT, got \\['models/nbody/nff.pt'\\]"):
+        named_runs(["models/nbody/nff.pt"])
+    with pytest.raises(SystemExit, match="--also takes CLASSIFIER=PLAN"):
+        named_runs(["clf.pt="], "--also CLASSIFIER=PLAN")
     assert ablation_command("nbody_ablation.py", runs, "", "--section nbody-5000") == (
         'python scripts/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "long run=runs/x/model.pt" '
         "--section nbody-5000")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 from .common import add_integrator_option, add_train_parser, integrator_option, run_train
@@ -29,9 +30,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_train_parser(v, "train the vision NFF on a generated dataset", "data/generated/phyre/ball_cross_template_fold1",
                      "runs/phyre", "models/phyre/config.json", "train.epochs=2", _train)
 
-    add_train_parser(v, "train the rollout classifier on a dataset's real rollouts (label: solved)",
-                     "data/generated/phyre/ball_cross_template_fold1", "runs/phyre_classifier",
-                     "models/phyre/classifier.json", "train.epochs=2", _train_classifier, name="train-classifier")
+    tc = add_train_parser(v, "train the rollout classifier on a dataset's rollouts (label: solved)",
+                          "data/generated/phyre/ball_cross_template_fold1", "runs/phyre_classifier",
+                          "models/phyre/classifier.json", "train.epochs=2", _train_classifier, name="train-classifier")
+    tc.add_argument("--rollouts", choices=["true", "nff", "both"], default=None,
+                    help="learn from the real simulator's rollouts (the config's default), the NFF's predictions "
+                         "of them from frame 0 (what planning scores), or both")
+    tc.add_argument("--nff", default=None, help="the NFF checkpoint predicting them (with --rollouts nff|both)")
 
     c = v.add_parser("score", help="classifier and analytic scorer on real and NFF-predicted rollouts")
     c.add_argument("--nff", default="models/phyre/nff.pt")
@@ -115,7 +120,9 @@ def _train(args: argparse.Namespace) -> None:
 def _train_classifier(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import load_classifier_experiment, train_classifier
 
-    run_train(args, train_classifier, args.data, args.out, load_classifier_experiment(args.config, args.set))
+    exp = load_classifier_experiment(args.config, args.set)
+    chosen = {k: v for k, v in (("rollouts", args.rollouts), ("nff", args.nff)) if v is not None}
+    run_train(args, train_classifier, args.data, args.out, dataclasses.replace(exp, **chosen))
 
 
 def _score(args: argparse.Namespace) -> None:

@@ -1,5 +1,6 @@
 """Learning on real I-PHYRE plays: a short training beats the constant-velocity baseline on held-out plays
 of the same game, refinement on an observed failure lowers the error on it, and the planner's loop runs."""
+import dataclasses
 import json
 
 import numpy as np
@@ -80,6 +81,20 @@ def test_plan_records_resume_and_refuse_another_config(trained, tmp_path):
     assert (tmp_path / "support.json").stat().st_mtime_ns == stamp
     with pytest.raises(ValueError, match="another config"):
         P.run(trained, tmp_path, P.PlanConfig(candidates=8, rounds=2, trials=2, games="support"), progress=False)
+
+
+def test_more_trials_extend_a_record_as_one_longer_run_would(trained, tmp_path):
+    one = P.PlanConfig(candidates=16, rounds=2, trials=1, games="support", refine_epochs=2)
+    P.run(trained, tmp_path / "extended", one, progress=False)
+    first = json.loads((tmp_path / "extended" / "support.json").read_text())
+    three = dataclasses.replace(one, trials=3)
+    P.run(trained, tmp_path / "extended", three, progress=False)
+    P.run(trained, tmp_path / "whole", three, progress=False)
+    ext, whole = (json.loads((tmp_path / d / "support.json").read_text()) for d in ("extended", "whole"))
+    assert ext == whole  # trials 2 and 3 planned later are those of a 3-trial run
+    assert np.array(ext["success_refined"]).shape == (3, 2) and ext["success_fixed"][:1] == first["success_fixed"]
+    with pytest.raises(ValueError, match="another config"):  # fewer trials than recorded
+        P.run(trained, tmp_path / "extended", one, progress=False)
 
 
 def test_scoring_ranks_by_predicted_ball_depth():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from nff_vision.core.checkpoint import load_model
+from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.core.registry import create_model
 from nff_vision.core.train import fit
 from nff_vision.domains.phyre import api, plan
@@ -115,6 +115,39 @@ def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
     assert ((p > 0.5) == (traj.ctx["status"] > 0)).float().mean() == 1.0
     m = api.binary_metrics(p.numpy(), traj.ctx["status"].numpy() > 0)
     assert m["accuracy"] == 1.0 and m["auc"] == 1.0 and m["n"] == 20
+
+
+def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):
+    """The NFF-predicted training rollouts are the planner's rollouts of the same actions (padding aside);
+    a run on "both" sees each rollout twice, true then predicted, with the real label."""
+    nff = load_model("models/phyre/nff.pt").eval()
+    shards = [small.shard(0), small.shard(2)]  # different templates: different object counts, so padding
+    traj, bank, _ = states_from_shards(shards, 1.0)
+    traj.length.fill_(traj.q.shape[1])
+    pred = api.predicted_rollouts(nff, traj, bank, batch=7)  # batches that straddle the two shards
+    lo = 0
+    for sh in shards:
+        b = BankBuilder()
+        st = shard_states(sh, b)
+        want = api.predict_states(nff, st, b, traj.n_frames, allow_nonfinite=True)
+        assert np.isfinite(want["rotation"]).all()  # 00004:567 has a one-pixel object (extent clamped)
+        n = st["obj_id"].shape[1]
+        got = pred.q[lo:lo + len(sh), :, :n].double().numpy()
+        np.testing.assert_allclose(got[..., :2] * SCENE, want["com"], atol=1e-2)
+        assert not np.allclose(got, traj.q[lo:lo + len(sh), :, :n].numpy(), atol=1e-3)  # not the true rollouts
+        lo += len(sh)
+    torch.testing.assert_close(pred.q[:, 0], traj.q[:, 0])  # predicted from the true frame 0
+    exp = api.ClassifierExperiment(model_config={"dim": 16, "depth": 1, "heads": 2}, rollouts="both",
+                                   nff="models/phyre/nff.pt", val_tasks=1)
+    exp.train.epochs, exp.train.batch_size = 1, 40
+    out = api.train_classifier(small.root, tmp_path / "clf", exp, progress=False)
+    meta = read_checkpoint(out)["meta"]
+    assert meta["n_train"] == 2 * 3 * 10  # 3 training tasks (one of each template held out), twice
+    assert meta["experiment"]["rollouts"] == "both"
+    with pytest.raises(ValueError, match="needs the NFF checkpoint"):
+        api.ClassifierExperiment(rollouts="nff")
+    with pytest.raises(ValueError, match="must be one of"):
+        api.ClassifierExperiment(rollouts="simulated")
 
 
 def test_binary_metrics_by_hand():

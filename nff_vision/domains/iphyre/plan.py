@@ -140,14 +140,15 @@ def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, see
     return tuned.eval()
 
 
-def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig) -> dict[str, Any]:
-    """Every trial of one game; returns per-variant success per round ``[trials, rounds]`` and the actions."""
+def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig, first_trial: int = 0) -> dict[str, Any]:
+    """Trials ``first_trial .. cfg.trials - 1`` of one game (each seeded by its index alone, so trials planned
+    later extend a record exactly); returns per-variant success per round ``[trials, rounds]`` and the actions."""
     scene = initial_scene(game)
     E = len(eliminable_centres(game))
     gi = G.all_games().index(game)
-    success = {v: np.zeros((cfg.trials, cfg.rounds), bool) for v in VARIANTS}
+    success = {v: np.zeros((cfg.trials - first_trial, cfg.rounds), bool) for v in VARIANTS}
     executed: dict[str, list] = {v: [] for v in VARIANTS}
-    for trial in range(cfg.trials):
+    for row, trial in enumerate(range(first_trial, cfg.trials)):
         rng = np.random.default_rng([cfg.seed, gi, trial])
         tuned, observed = model, []
         for r in range(cfg.rounds):
@@ -158,7 +159,7 @@ def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig) -> dict[str, A
                 cands[int(np.argmax(score(tuned, scene, game, cands, cfg.chunk_frames)))]
             for v, a in picks.items():
                 ep = play(game, a)
-                success[v][trial, r] = ep.success
+                success[v][row, r] = ep.success
                 executed[v].append(a.tolist())
                 if v == "refined" and not ep.success:
                     observed.append(ep)
@@ -175,7 +176,8 @@ def cumulative(success: np.ndarray) -> list[float]:
 
 def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, progress: bool = True,
         shard: tuple[int, int] = (0, 1)) -> dict[str, Any]:
-    """Plans every game of ``cfg`` (one record ``<out>/<game>.json`` each; finished games are skipped).
+    """Plans every game of ``cfg`` (one record ``<out>/<game>.json`` each; finished games are skipped, and
+    a record of the same config with fewer trials gets only the missing ones).
 
     ``shard = (i, n)`` plans only every n-th game from the i-th; the summary covers every record present.
     """
@@ -188,13 +190,24 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
     out_dir = Path(out_dir)
     for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):
         path = out_dir / f"{game}.json"
-        if path.exists():
-            rec = json.loads(path.read_text())
-            if from_dict(PlanConfig, rec["config"]) != cfg:
-                raise ValueError(f"{path} was planned with another config ({rec['config']}); use a new --out")
+        if not path.exists():
+            write_json(path, plan_game(model, game, cfg))
             continue
-        write_json(path, plan_game(model, game, cfg))
+        rec = json.loads(path.read_text())
+        done = from_dict(PlanConfig, rec["config"])
+        if dataclasses.replace(done, trials=cfg.trials) != cfg or done.trials > cfg.trials:
+            raise ValueError(f"{path} was planned with another config ({rec['config']}); use a new --out")
+        if done.trials < cfg.trials:
+            write_json(path, extended(rec, plan_game(model, game, cfg, first_trial=done.trials)))
     return summary(out_dir, cfg)
+
+
+def extended(rec: dict[str, Any], more: dict[str, Any]) -> dict[str, Any]:
+    """A game's record followed by the record of its later trials (``more``, whose config it takes)."""
+    out = {**rec, "config": more["config"], "actions": {v: rec["actions"][v] + more["actions"][v] for v in VARIANTS}}
+    for v in VARIANTS:
+        out[f"success_{v}"] = rec[f"success_{v}"] + more[f"success_{v}"]
+    return out
 
 
 def summary(out_dir: str | os.PathLike, cfg: PlanConfig) -> dict[str, Any]:

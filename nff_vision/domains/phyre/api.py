@@ -11,6 +11,7 @@ import torch
 
 from ...config import to_dict
 from ...core.checkpoint import load_model, read_checkpoint, save_checkpoint
+from ...core.data import Trajectories
 from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
@@ -111,7 +112,7 @@ def predict_states(model, st: dict[str, np.ndarray], bank: BankBuilder, frames: 
             bad = np.flatnonzero(~finite)
             raise FloatingPointError(f"the predicted rollouts {bad[:5].tolist()} contain NaN or inf")
         q[~finite] = st["q"][~finite, :1]  # frozen at the start, so that scorers see finite numbers
-    extent = np.array([bank.stats[i][2] for i in st["obj_id"].ravel()]).reshape(K, 1, N)
+    extent = bank.extent(st["obj_id"])[:, None]
     return {"com": q[..., :2] * SCENE, "rotation": q[..., 2] / extent - st["theta0"][:, None], "finite": finite}
 
 
@@ -207,13 +208,27 @@ def classifier_train_config() -> TrainConfig:
                        velocity_weight=0.0, grad_clip=1.0, checkpoint_every=1)
 
 
+ROLLOUT_SOURCES = ("true", "nff", "both")  # what the classifier can learn from (ClassifierExperiment.rollouts)
+
+
 @dataclasses.dataclass
 class ClassifierExperiment(Experiment):
-    """What ``nff phyre train-classifier`` runs: real rollouts of the training tasks, label solved."""
+    """What ``nff phyre train-classifier`` runs: rollouts of the training tasks (real ones by default), label
+    solved."""
 
     model: str = "phyre_classifier"
     train: TrainConfig = dataclasses.field(default_factory=classifier_train_config)
     val_tasks: int = 1  # tasks per template held out (the same split rule as the NFF's)
+    # which rollouts it learns from: "true" (the real simulator's), "nff" (the NFF checkpoint ``nff``
+    # predicting them from frame 0, as planning shows them), or "both"; the label is always the real one
+    rollouts: str = "true"
+    nff: str = ""
+
+    def __post_init__(self) -> None:
+        if self.rollouts not in ROLLOUT_SOURCES:
+            raise ValueError(f"rollouts={self.rollouts!r} must be one of {ROLLOUT_SOURCES}")
+        if self.rollouts != "true" and not self.nff:
+            raise ValueError(f"rollouts={self.rollouts!r} needs the NFF checkpoint that predicts them (nff)")
 
 
 def load_classifier_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> ClassifierExperiment:
@@ -241,12 +256,45 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
     for t in (tr, val):
         if t is not None:
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
+    if exp.rollouts != "true":
+        nff = load_model(exp.nff).eval()
+        tr, val = (None if t is None else with_predictions(nff, t, bank, exp.rollouts == "both") for t in (tr, val))
     model = create_model(exp.model, exp.model_config).attach(bank.build())
     meta = {"data": str(data_dir), "experiment": to_dict(exp), "train_tasks": len(tr_idx),
             "val_task_ids": [ds.entries[i]["task"] for i in val_idx], "n_train": len(tr),
             "solved_fraction": float((tr.ctx["status"] > 0).float().mean())}
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta, loss_fn=classifier_loss)
     return save_best(out_dir, hist)
+
+
+@torch.no_grad()
+def predicted_rollouts(nff, traj: Trajectories, bank: BankBuilder, batch: int = 500) -> Trajectories:
+    """``traj`` with its positions ``q`` replaced by the NFF's rollouts from frame 0 at rest, what a planner
+    sees (``predict_states``); a rollout that diverges stays at frame 0, as the planner ranks it. Padding
+    objects keep their (ignored) values."""
+    nff.attach(bank.build())
+    q = traj.q.clone()
+    times = traj.times()
+    for lo in range(0, len(traj), batch):  # shards are contiguous: a slice's padding is mostly shared
+        part = traj.select(slice(lo, lo + batch)).compact()
+        n = part.q.shape[2]
+        ctx = {**part.ctx, "valid": part.valid}
+        pred = nff.rollout(part.q[:, 0], torch.zeros_like(part.q[:, 0]), ctx, times)[0].float()
+        bad = ~torch.isfinite(pred).flatten(1).all(1)
+        pred[bad] = part.q[bad, :1].expand(-1, traj.n_frames, -1, -1)
+        q[lo:lo + len(part), :, :n] = pred
+    return dataclasses.replace(traj, q=q, qd=torch.zeros_like(q))
+
+
+def with_predictions(nff, traj: Trajectories, bank: BankBuilder, keep_true: bool) -> Trajectories:
+    """The NFF-predicted versions of ``traj``'s rollouts (``predicted_rollouts``), after the true ones if
+    ``keep_true`` (twice the rollouts; ctx and labels repeated)."""
+    pred = predicted_rollouts(nff, traj, bank)
+    if not keep_true:
+        return pred
+    cat = lambda a, b: torch.cat([a, b])  # noqa: E731
+    return Trajectories(cat(traj.q, pred.q), cat(traj.qd, pred.qd), cat(traj.length, pred.length),
+                        cat(traj.valid, pred.valid), traj.dt, {k: cat(v, pred.ctx[k]) for k, v in traj.ctx.items()})
 
 
 def train_wall_s(hist: dict) -> float:

@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 
 SCENE = 256.0  # px per scene unit
 CANVAS = 512
+MIN_EXTENT = 1.0 / SCENE  # the smallest extent ρ: one pixel
 STATIC_COLORS = (4, 6)  # purple, black
 
 
@@ -102,10 +103,16 @@ class BankBuilder:
         self.keys[key] = idx
         return idx
 
+    def extent(self, ids: np.ndarray) -> np.ndarray:
+        """Extents ρ (scene units) of bank rows ``ids`` (any shape), at least one pixel: a mask of one pixel
+        or none (an object off the canvas) has no rotation to speak of, and must not divide by zero."""
+        rho = np.array([self.stats[i][2] for i in np.ravel(ids)], np.float64).reshape(np.shape(ids))
+        return np.maximum(rho, MIN_EXTENT)
+
     def build(self) -> MaskBank:
         coords = torch.from_numpy(np.concatenate(self.coords).astype(np.int32))
         area, inertia, extent = (torch.tensor(v, dtype=torch.float32) for v in zip(*self.stats))
-        return MaskBank(coords, area, inertia, extent.clamp(min=1.0 / SCENE),
+        return MaskBank(coords, area, inertia, extent.clamp(min=MIN_EXTENT),
                         radius=torch.tensor(self.radius, dtype=torch.float32),
                         grid_id=torch.tensor(self.grid_id, dtype=torch.long),
                         sdf=torch.from_numpy(np.stack(self.sdf)),
@@ -146,7 +153,7 @@ def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> 
         for n in range(N):
             key = ("ball", float(shard.ball_radius[k])) if n == N - 1 else (shard.task, n)
             obj_id[k, n] = bank.add(key, masks[n], com[n], discs[n])
-    extent = np.array([bank.stats[i][2] for i in obj_id.ravel()], np.float64).reshape(K, 1, N)
+    extent = bank.extent(obj_id)[:, None]
     theta = shard_angles(shard)
     q = np.concatenate([shard.features[..., :2].astype(np.float64), (theta * extent)[..., None]], -1)
     v = shard.velocities.astype(np.float64)
@@ -176,7 +183,7 @@ def candidate_states(scene: "CandidateScene", bank: BankBuilder, task: str) -> d
         ball_ids[ball[:, 2] == r] = bank.add(("ball", float(r)), mask, np.array([128.0, 128.0]), float(r))
     K, N = len(idx), n_scene + 1
     obj_id = np.concatenate([np.broadcast_to(scene_ids, (K, n_scene)), ball_ids[:, None]], 1)
-    extent = np.array([bank.stats[i][2] for i in obj_id.ravel()], np.float64).reshape(K, N)
+    extent = bank.extent(obj_id)
     theta = np.concatenate([np.broadcast_to(scene.features[:, 2].astype(np.float64) * 2 * np.pi, (K, n_scene)),
                             np.zeros((K, 1))], 1)
     pos = np.concatenate([np.broadcast_to(com / SCENE, (K, n_scene, 2)), ball[:, None, :2] / SCENE], 1)
