@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import re
 from pathlib import Path
+from typing import Any, Callable
 
-from .io import atomic_path
+from .io import atomic_path, write_json
 
 
 def cpu_name() -> str:
@@ -35,6 +37,18 @@ def peak_rss_gib(time_log: str | os.PathLike | None) -> float | None:
         return None
     m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", Path(time_log).read_text())
     return int(m[1]) / 2 ** 20 if m else None
+
+
+def cached_json(path: str | os.PathLike, reuse: bool, source: str | os.PathLike, compute: Callable[[], Any]) -> Any:
+    """``compute()``, written to ``path`` as JSON; with ``reuse``, the file's content instead when it is newer
+    than ``source`` (the checkpoint it measures). A results script re-renders its text this way without
+    measuring again."""
+    path = Path(path)
+    if reuse and path.exists() and path.stat().st_mtime > Path(source).stat().st_mtime:
+        return json.loads(path.read_text())
+    value = compute()
+    write_json(path, value)
+    return value
 
 
 def replace_section(path: str | os.PathLike, name: str, block: str) -> None:

@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 from pathlib import Path
 
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.phyre import api, plan
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.io import atomic_path, write_json
-from nff_vision.report import machine, named_runs, peak_rss_gib, replace_section
+from nff_vision.report import cached_json, machine, named_runs, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +107,7 @@ def prediction_line(ev: dict, test_data: str, at=(1, 4, 16)) -> str:
             f"{pick('diverged', '.0%')}.")
 
 
-def render(res: dict, scores: dict, args, rss_c, rss_p, extra=(), ev: dict | None = None) -> str:
+def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> str:
     cfg = res["config"]
     tpt = cfg["tasks_per_template"]
     name, templates = SETUP_WORDS[cfg["setup"]]
@@ -186,23 +185,14 @@ def main() -> None:
         res = plan.merge(args.plan, w)
         extra = other_classifiers(args.also, res, w)
     write_json(out / "plan.json", res)
-    cached = out / "scorers.json"
     held, test = SCORER_SETS[res["config"]["setup"]]
-    if args.reuse and cached.exists() and cached.stat().st_mtime > Path(args.classifier).stat().st_mtime:
-        scores = json.loads(cached.read_text())
-        scores = {k: scores[k] for k in (held, test)}  # the file's keys are sorted
-    else:
-        scores = {held: api.evaluate_scorers(args.nff, args.classifier, args.data, held_out=True),
-                  test: api.evaluate_scorers(args.nff, args.classifier, args.test_data)}
-        write_json(cached, scores)
-    cached_ev = out / "evaluate.json"
-    if args.reuse and cached_ev.exists() and cached_ev.stat().st_mtime > Path(args.nff).stat().st_mtime:
-        ev = json.loads(cached_ev.read_text())
-    else:
-        ev = api.evaluate(args.nff, args.test_data)
-        write_json(cached_ev, ev)
+    scores = cached_json(out / "scorers.json", args.reuse, args.classifier, lambda: {
+        held: api.evaluate_scorers(args.nff, args.classifier, args.data, held_out=True),
+        test: api.evaluate_scorers(args.nff, args.classifier, args.test_data)})
+    scores = {k: scores[k] for k in (held, test)}  # in this order (the file's keys are sorted)
+    ev = cached_json(out / "evaluate.json", args.reuse, args.nff, lambda: api.evaluate(args.nff, args.test_data))
     rss_c, rss_p = peak_rss_gib(args.classifier_log), peak_rss_gib(args.plan_log)
-    block = render(res, scores, args, rss_c, rss_p, extra, ev)
+    block = render(res, scores, ev, args, rss_c, rss_p, extra)
     print(block)
     replace_section(args.results, args.section, block)
     print(f"updated {args.results}")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,7 @@ from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import PhyreDataset
 from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import atomic_path, write_json
-from nff_vision.report import epochs_run, machine, peak_rss_gib, replace_section
+from nff_vision.report import cached_json, epochs_run, machine, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -148,12 +147,9 @@ def main() -> None:
     out, figs = Path(a.out or f"out/results/{a.section.replace('-', '_')}"), Path(a.figures)
     held, test = EVAL_SETS[PhyreDataset(a.data).config.setup]
     out.mkdir(parents=True, exist_ok=True)
-    cached = out / "evaluate.json"
-    if a.reuse and cached.exists() and cached.stat().st_mtime > Path(a.ckpt).stat().st_mtime:
-        res = json.loads(cached.read_text())
-    else:
-        res = {held: api.evaluate(a.ckpt, a.data, held_out=True), test: api.evaluate(a.ckpt, a.test_data)}
-        write_json(cached, res)
+    res = cached_json(out / "evaluate.json", a.reuse, a.ckpt,
+                      lambda: {held: api.evaluate(a.ckpt, a.data, held_out=True), test: api.evaluate(a.ckpt, a.test_data)})
+    res = {k: res[k] for k in (held, test)}  # in this order (the file's keys are sorted)
     model = load_model(a.ckpt).eval()
     actions = field.grid_actions(a.grid, 0.2)
     panels, fields = [], {}

@@ -41,3 +41,21 @@ def test_epochs_run_reads_the_history_or_zero():
 
     assert epochs_run({"history": {"epoch": [1, 2, 20]}}) == 20
     assert epochs_run({"history": {"epoch": []}}) == 0 and epochs_run({}) == 0
+
+
+def test_cached_json_measures_once_and_again_when_the_checkpoint_is_newer(tmp_path):
+    import os
+
+    from nff_vision.report import cached_json
+
+    ckpt, out = tmp_path / "model.pt", tmp_path / "res.json"
+    ckpt.write_bytes(b"weights")
+    calls = []
+    measure = lambda: calls.append(1) or {"rmse": 0.5}  # noqa: E731
+    assert cached_json(out, True, ckpt, measure) == {"rmse": 0.5} and len(calls) == 1  # nothing cached yet
+    assert cached_json(out, True, ckpt, measure) == {"rmse": 0.5} and len(calls) == 1  # reused
+    assert cached_json(out, False, ckpt, measure) == {"rmse": 0.5} and len(calls) == 2  # no --reuse: measured
+    later = out.stat().st_mtime + 10
+    os.utime(ckpt, (later, later))  # the checkpoint changed after the measurement
+    cached_json(out, True, ckpt, measure)
+    assert len(calls) == 3
