@@ -33,6 +33,23 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
 
 
+def config_diff(old: dict[str, Any], new: dict[str, Any], where: str = "") -> str:
+    """The keys where two config dicts differ, as ``"key: old -> new"`` joined by ``"; "`` (dotted keys
+    for nested configs; a key missing on one side reads ``<absent>``); ``""`` when they are equal."""
+    def shown(d: dict[str, Any], k: str) -> str:
+        return repr(d[k]) if k in d else "<absent>"
+
+    out = []
+    for k in sorted(set(old) | set(new), key=str):
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            sub = config_diff(a, b, f"{where}{k}.")
+            out += [sub] if sub else []
+        elif k not in old or k not in new or a != b:
+            out.append(f"{where}{k}: {shown(old, k)} -> {shown(new, k)}")
+    return "; ".join(out)
+
+
 def apply_overrides(cfg: T, overrides: list[str]) -> T:
     """Returns a copy of ``cfg`` with ``key=value`` overrides (dotted keys reach nested configs).
 

@@ -44,7 +44,7 @@ def output_name(mc: dict) -> str:
     return "divided by the explicit mass"
 
 
-def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str:
+def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str, official: dict | None = None) -> str:
     ck = read_checkpoint(ckpt_path)
     meta, tc = ck.get("meta", {}), ck.get("train_config", {})
     integ = ck["model_config"]["integrator"]
@@ -82,6 +82,13 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str) -> str
         ps = f"{PAPER_PLAN_S['within']:.2f}" if method == "backward" else "—"
         lines.append(f"| NFF {method} | {w['n']} / {c['n']} | {fmt(w, 'mse')} | {pw} | {w['wall_s']:.2f} | {ps} | "
                      f"{fmt(c, 'mse')} | {pc} | {c['wall_s']:.2f} |")
+    if official:
+        w, c = official["within"], official["cross"]
+        lines += ["", f"Backward, the official planning script's way (from the state at frame 49, each scenario's squared "
+                  f"error averaged over every body slot of the file, padding included): within {w['mse_padded']:.3f}, "
+                  f"cross {c['mse_padded']:.3f} (paper {PAPER_PLAN['within']:.3f} / {PAPER_PLAN['cross']:.3f}). Median over "
+                  f"scenarios in the table's own terms: within {plans['backward']['within']['mse_median']:.4f}, "
+                  f"cross {plans['backward']['cross']['mse_median']:.3f}."]
     inside = sorted(e for d, e in zip(field["distance"], field["relative_error"]) if 1 <= d <= 3)
     outside = sorted(e for d, e in zip(field["distance"], field["relative_error"]) if d > 3)
     lines += ["", f"**Learned force vs Newton** (test mass {field['test_mass']} around central mass "
@@ -158,13 +165,14 @@ def main() -> None:
     if a.gradient:  # Adam on the initial state, 100 iterations: far costlier, so cross uses fewer scenarios
         plans["gradient"] = {**api.plan(a.ckpt, a.data, method="gradient", splits=("within",)),
                              **api.plan(a.ckpt, a.data, method="gradient", n=a.gradient_cross_n, splits=("cross",))}
-    write_json(out / "plan.json", plans)
+    official = api.plan(a.ckpt, a.data, target_frame=49)  # the official script starts from frame 49
+    write_json(out / "plan.json", {**plans, "backward_official": official})
     field = api.newton_field(a.ckpt)
     write_json(out / "field.json", field)
     plot_field(field, out / "field.png")
     cmd = f"python scripts/nbody_results.py --ckpt {a.ckpt} --data {a.data}" + (
         f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "")
-    block = render(Path(a.ckpt), ev, plans, field, cmd)
+    block = render(Path(a.ckpt), ev, plans, field, cmd, official)
     print(block)
     replace_section(a.results, "nbody", block)
     print(f"updated {a.results}")

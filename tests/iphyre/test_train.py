@@ -79,7 +79,7 @@ def test_plan_records_resume_and_refuse_another_config(trained, tmp_path):
     stamp = (tmp_path / "support.json").stat().st_mtime_ns
     assert P.run(trained, tmp_path, cfg, progress=False) == res  # resumed: nothing replanned
     assert (tmp_path / "support.json").stat().st_mtime_ns == stamp
-    with pytest.raises(ValueError, match="another config"):
+    with pytest.raises(ValueError, match=r"another config \(candidates: 16 -> 8; refine_epochs: 2 -> 30\)"):
         P.run(trained, tmp_path, P.PlanConfig(candidates=8, rounds=2, trials=2, games="support"), progress=False)
 
 
@@ -93,7 +93,7 @@ def test_more_trials_extend_a_record_as_one_longer_run_would(trained, tmp_path):
     ext, whole = (json.loads((tmp_path / d / "support.json").read_text()) for d in ("extended", "whole"))
     assert ext == whole  # trials 2 and 3 planned later are those of a 3-trial run
     assert np.array(ext["success_refined"]).shape == (3, 2) and ext["success_fixed"][:1] == first["success_fixed"]
-    with pytest.raises(ValueError, match="another config"):  # fewer trials than recorded
+    with pytest.raises(ValueError, match=r"trials: 3 -> 1\) \(a record is only extended"):  # fewer than recorded
         P.run(trained, tmp_path / "extended", one, progress=False)
 
 

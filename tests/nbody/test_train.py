@@ -129,6 +129,8 @@ def test_cli_plan_field_and_rollout_write_their_outputs(trained, nbody_data, tmp
                  "--json", str(plan_json)]) == 0
     plan = json.loads(plan_json.read_text())
     assert plan["within"]["n"] == 5 and plan["within"]["mse"] >= 0 and plan["cross"]["method"] == "backward"
+    for split in ("within", "cross"):  # padding slots only ever enlarge the official script's denominator
+        assert 0 <= plan[split]["mse_padded"] <= plan[split]["mse"] + 1e-12
     # a finer test-time step for the backward integration: a different, still finite, recovery
     assert main(["nbody", "plan", "--ckpt", str(trained), "--data", str(nbody_data), "--n", "5",
                  "--integrator", "verlet:0.02", "--json", str(plan_json)]) == 0

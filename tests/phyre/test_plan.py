@@ -187,7 +187,7 @@ def test_sharded_plan_merges_to_the_unsharded_one(planned, worker):
 
 def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_path):
     root, cfg = planned
-    with pytest.raises(ValueError, match="another config"):
+    with pytest.raises(ValueError, match=r"another config \(candidates: \d+ -> 41"):
         plan.run(root / "whole", None, None, plan.PlanConfig(candidates=41, tasks_per_template=1), progress=False)
     (tmp_path / "p").mkdir()
     (tmp_path / "p" / "plan.json").write_text(json.dumps({"config": {}, "tasks": ["00008:000"]}))

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from ...config import from_dict, to_dict
+from ...config import config_diff, from_dict, to_dict
 from ...core.data import Trajectories
 from ...core.train import TrainConfig, fit
 from ...io import write_json
@@ -196,7 +196,9 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
         rec = json.loads(path.read_text())
         done = from_dict(PlanConfig, rec["config"])
         if dataclasses.replace(done, trials=cfg.trials) != cfg or done.trials > cfg.trials:
-            raise ValueError(f"{path} was planned with another config ({rec['config']}); use a new --out")
+            diff = config_diff(rec["config"], to_dict(cfg))
+            more = " (a record is only extended to more trials)" if done.trials > cfg.trials else ""
+            raise ValueError(f"{path} was planned with another config ({diff}){more}; use a new --out")
         if done.trials < cfg.trials:
             write_json(path, extended(rec, plan_game(model, game, cfg, first_trial=done.trials)))
     return summary(out_dir, cfg)

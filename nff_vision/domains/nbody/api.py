@@ -135,6 +135,8 @@ def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int
          integrator: IntegratorConfig | None = None) -> dict[str, dict[str, float]]:
     """Initial-condition recovery for ``n`` scenarios per split: MSE over positions and velocities, wall time.
 
+    ``mse`` averages each scenario over its own bodies; ``mse_padded`` over every body slot of the file, padding
+    included, as the official planning script does (a 10-slot file's 8-body scenarios count 8/10 of theirs).
     ``integrator`` replaces the checkpoint's at test time (e.g. a finer step for backward integration)."""
     model = load_model(ckpt, device, integrator).requires_grad_(False)  # planners differentiate states, not weights
     out = {}
@@ -156,8 +158,10 @@ def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int
         mse = (err * m).sum(1) / (m.sum(1) * 6)
         finite = torch.isfinite(mse)  # a planner whose rollout diverged recovers nothing: counted apart
         mean, sem = mean_sem(mse[finite]) if finite.any() else (math.nan, math.nan)
-        out[split] = {"mse": mean, "mse_sem": sem, "wall_s": wall, "n": len(traj), "method": method,
-                      "diverged": int((~finite).sum())}
+        padded = mse[finite] * m.sum(1)[finite] / m.shape[1]
+        out[split] = {"mse": mean, "mse_sem": sem, "mse_median": float(mse[finite].median()) if finite.any() else math.nan,
+                      "mse_padded": float(padded.mean()) if finite.any() else math.nan, "wall_s": wall,
+                      "n": len(traj), "method": method, "diverged": int((~finite).sum())}
     return out
 
 

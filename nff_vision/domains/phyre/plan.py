@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ...config import config_diff
 from ...io import write_json
 from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, is_invalid, is_solved
 from .api import predict_states
@@ -140,8 +141,9 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
         if (out / "plan.json").exists():
             old = json.loads((out / "plan.json").read_text())
             if old["config"] != plan["config"]:
-                raise ValueError(f"{out} holds a plan with another config ({old['config']}); resume it with that "
-                                 "config or plan into a new --out directory")
+                diff = config_diff(old["config"], plan["config"])
+                raise ValueError(f"{out} holds a plan with another config ({diff}); resume it with that config or "
+                                 "plan into a new --out directory")
         else:
             write_json(out / "plan.json", plan)
         cache = action_cache(w)
