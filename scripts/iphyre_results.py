@@ -231,6 +231,9 @@ def main() -> None:
     if recs:
         plan_cfg = json.loads(recs[0].read_text())["config"]
         plan = summary(args.plan, PlanConfig(**plan_cfg))
+        if "trials_by_game" in plan:
+            raise SystemExit(f"{args.plan}: the records hold different numbers of trials ({plan['trials_by_game']}); "
+                             "finish extending them before rendering")
         plan["missing"] = [g for g in PlanConfig(**plan_cfg).game_list() if not (Path(args.plan) / f"{g}.json").exists()]
         write_json(out / "plan.json", plan)
     block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log),

@@ -95,6 +95,11 @@ def test_more_trials_extend_a_record_as_one_longer_run_would(trained, tmp_path):
     assert np.array(ext["success_refined"]).shape == (3, 2) and ext["success_fixed"][:1] == first["success_fixed"]
     with pytest.raises(ValueError, match=r"trials: 3 -> 1\) \(a record is only extended"):  # fewer than recorded
         P.run(trained, tmp_path / "extended", one, progress=False)
+    # a directory caught mid-extension: the summary says which game holds how many trials
+    (tmp_path / "extended" / "hinder.json").write_text(json.dumps({**first, "game": "hinder"}))
+    mixed = P.summary(tmp_path / "extended", dataclasses.replace(three, games="support,hinder"))
+    assert mixed["trials"] == [1, 3] and mixed["trials_by_game"] == {"support": 3, "hinder": 1}
+    assert P.summary(tmp_path / "whole", three)["trials"] == 3 and "trials_by_game" not in P.summary(tmp_path / "whole", three)
 
 
 def test_scoring_ranks_by_predicted_ball_depth():

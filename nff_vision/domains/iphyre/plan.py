@@ -213,10 +213,18 @@ def extended(rec: dict[str, Any], more: dict[str, Any]) -> dict[str, Any]:
 
 
 def summary(out_dir: str | os.PathLike, cfg: PlanConfig) -> dict[str, Any]:
-    """Cumulative success per round (mean ± SEM over games; SEM None for one game) of every variant."""
+    """Cumulative success per round (mean ± SEM over games; SEM None for one game) of every variant.
+
+    ``trials`` is what the records hold: one count, or a sorted list of counts while a directory is being
+    extended (``trials_by_game`` then says which game has how many)."""
     recs = [json.loads((Path(out_dir) / f"{g}.json").read_text()) for g in cfg.game_list()
             if (Path(out_dir) / f"{g}.json").exists()]
-    out: dict[str, Any] = {"games": len(recs), "trials": cfg.trials, "candidates": cfg.candidates}
+    held = {r["game"]: len(r["success_refined"]) for r in recs}
+    counts = sorted(set(held.values()))
+    out: dict[str, Any] = {"games": len(recs), "trials": counts[0] if len(counts) == 1 else counts,
+                           "candidates": cfg.candidates}
+    if len(counts) > 1:
+        out["trials_by_game"] = held
     for v in VARIANTS:
         per_game = np.array([cumulative(np.array(r[f"success_{v}"])) for r in recs])  # [games, rounds]
         if not len(per_game):
