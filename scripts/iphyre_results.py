@@ -19,7 +19,7 @@ from pathlib import Path
 
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.io import write_json
-from nff_vision.report import machine, peak_rss_gib, replace_section
+from nff_vision.report import cached_json, machine, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
 PAPER = {"within": {"rmse": 0.048, "fpe": 0.042, "pce": 0.001, "r": 0.997},
@@ -210,6 +210,8 @@ def main() -> None:
     ap.add_argument("--train-cmd", default="nff iphyre train --config models/iphyre/config.json --out runs/iphyre",
                     help="the command that trained --ckpt, quoted in the section and the card")
     ap.add_argument("--train-where", default="2 CPU cores", help="where it trained, e.g. 'one thread of this machine'")
+    ap.add_argument("--reuse", action="store_true",
+                    help="reuse the measurements under --out that are newer than --ckpt (re-render the planning rows only)")
     args = ap.parse_args()
     from nff_vision.core.checkpoint import load_model
     from nff_vision.domains.iphyre import forces as F
@@ -218,11 +220,9 @@ def main() -> None:
 
     out = Path(args.out)
     ck = read_checkpoint(args.ckpt)
-    ev = evaluate(args.ckpt, args.data)
-    write_json(out / "eval.json", ev)
-    mb = moving_bonds(args.ckpt, args.data)
-    write_json(out / "moving_bonds.json", mb)
-    fr = F.responses(load_model(args.ckpt))
+    ev = cached_json(out / "eval.json", args.reuse, args.ckpt, lambda: evaluate(args.ckpt, args.data))
+    mb = cached_json(out / "moving_bonds.json", args.reuse, args.ckpt, lambda: moving_bonds(args.ckpt, args.data))
+    fr = cached_json(out / "forces.json", args.reuse, args.ckpt, lambda: F.responses(load_model(args.ckpt)))
     fr["summary"] = F.summary(fr)
     F.plot(fr, str(out / "forces.png"))
     write_json(out / "forces.json", fr)
