@@ -157,11 +157,13 @@ def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int
         err = ((q0 - traj.q[:, 0]) ** 2).sum(-1) + ((qd0 - traj.qd[:, 0]) ** 2).sum(-1)  # [B, N]
         mse = (err * m).sum(1) / (m.sum(1) * 6)
         finite = torch.isfinite(mse)  # a planner whose rollout diverged recovers nothing: counted apart
-        mean, sem = mean_sem(mse[finite]) if finite.any() else (math.nan, math.nan)
-        padded = mse[finite] * m.sum(1)[finite] / m.shape[1]
-        out[split] = {"mse": mean, "mse_sem": sem, "mse_median": float(mse[finite].median()) if finite.any() else math.nan,
-                      "mse_padded": float(padded.mean()) if finite.any() else math.nan, "wall_s": wall,
-                      "n": len(traj), "method": method, "diverged": int((~finite).sum())}
+        stats = dict.fromkeys(("mse", "mse_sem", "mse_median", "mse_padded"), math.nan)
+        if finite.any():
+            kept = mse[finite]
+            stats["mse"], stats["mse_sem"] = mean_sem(kept)
+            stats["mse_median"] = float(kept.median())
+            stats["mse_padded"] = float((kept * m.sum(1)[finite] / m.shape[1]).mean())
+        out[split] = {**stats, "wall_s": wall, "n": len(traj), "method": method, "diverged": int((~finite).sum())}
     return out
 
 
