@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from nff_vision.core.checkpoint import read_checkpoint
-from nff_vision.io import write_json
+from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cached_json, machine, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
@@ -222,24 +222,28 @@ def main() -> None:
     ck = read_checkpoint(args.ckpt)
     ev = cached_json(out / "eval.json", args.reuse, args.ckpt, lambda: evaluate(args.ckpt, args.data))
     mb = cached_json(out / "moving_bonds.json", args.reuse, args.ckpt, lambda: moving_bonds(args.ckpt, args.data))
-    fr = cached_json(out / "forces.json", args.reuse, args.ckpt, lambda: F.responses(load_model(args.ckpt)))
-    fr["summary"] = F.summary(fr)
+    def forces() -> dict:
+        fr = F.responses(load_model(args.ckpt))
+        return {**fr, "summary": F.summary(fr)}
+
+    fr = cached_json(out / "forces.json", args.reuse, args.ckpt, forces)
     F.plot(fr, str(out / "forces.png"))
-    write_json(out / "forces.json", fr)
     plan, plan_cfg = None, None
     recs = sorted(Path(args.plan).glob("*.json")) if Path(args.plan).is_dir() else []
     if recs:
         plan_cfg = json.loads(recs[0].read_text())["config"]
-        plan = summary(args.plan, PlanConfig(**plan_cfg))
+        cfg = PlanConfig(**plan_cfg)
+        plan = summary(args.plan, cfg)
         if "trials_by_game" in plan:
             raise SystemExit(f"{args.plan}: the records hold different numbers of trials ({plan['trials_by_game']}); "
                              "finish extending them before rendering")
-        plan["missing"] = [g for g in PlanConfig(**plan_cfg).game_list() if not (Path(args.plan) / f"{g}.json").exists()]
+        plan["missing"] = [g for g in cfg.game_list() if not (Path(args.plan) / f"{g}.json").exists()]
         write_json(out / "plan.json", plan)
     block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log),
                    bonds_text(mb, ck["model_config"].get("bond_third_law", False)))
     replace_section(args.results, "iphyre", block)
-    Path(args.card).write_text(card(ev, args, ck, peak_rss_gib(args.train_log)))
+    with atomic_path(args.card) as tmp:
+        tmp.write_text(card(ev, args, ck, peak_rss_gib(args.train_log)))
     print(block)
 
 
