@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from nff_vision.cli.common import report
-from nff_vision.core.checkpoint import load_model
+from nff_vision.core.checkpoint import fingerprint, load_model
 from nff_vision.domains.phyre import api, plan, viz
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import GenerateConfig, generate
@@ -41,7 +41,8 @@ def shortened(exp, epochs: int, minutes: float):
 
 def plan_and_report(out: Path, nff_ckpt: Path, clf_ckpt: Path, cfg: plan.PlanConfig, name: str) -> dict:
     shutil.rmtree(out, ignore_errors=True)
-    plan.run(out, load_model(nff_ckpt), load_model(clf_ckpt), cfg)
+    plan.run(out, load_model(nff_ckpt), load_model(clf_ckpt), cfg,
+             models={"nff": fingerprint(nff_ckpt), "classifier": fingerprint(clf_ckpt)})
     with PhyreWorker() as w:
         res = plan.merge(out, w)
     print(f"      {name}: {res['tasks']} held-out tasks, {res['valid_candidates_mean']:.0f} valid candidates each")

@@ -33,8 +33,8 @@ def fmt(res: dict, k: str) -> str:
 
 
 def eval_table(ev: dict) -> str:
-    rows = ["| split | model | RMSE | FPE | PCE | R | bar angle RMSE (rad) | paper NFF RMSE / FPE / PCE / R |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    rows = ["| split | model | RMSE | RMSE median | FPE | PCE | R | bar angle RMSE (rad) | outcome right | "
+            "paper NFF RMSE / FPE / PCE / R |", "| --- " * 10 + "|"]
     for split in ("within", "cross"):
         if split not in ev:
             continue
@@ -43,9 +43,16 @@ def eval_table(ev: dict) -> str:
         for name, key in (("NFF (ours)", split), ("constant velocity", f"{split}_static")):
             r = ev[key]
             gone = f", {ev[split]['diverged']} diverged left out" if ev[split].get("diverged") else ""
-            rows.append(f"| {split} ({r['n']} plays{gone}) | {name} | {fmt(r, 'rmse')} | {fmt(r, 'fpe')} | {fmt(r, 'pce')} | "
-                        f"{fmt(r, 'r')} | {fmt(r, 'angle_rmse')} | {paper if key == split else ''} |")
+            rows.append(f"| {split} ({r['n']} plays{gone}) | {name} | {fmt(r, 'rmse')} | {r['rmse_median']:.3f} | {fmt(r, 'fpe')} | {fmt(r, 'pce')} | "
+                        f"{fmt(r, 'r')} | {fmt(r, 'angle_rmse')} | {outcome_cell(r)} | {paper if key == split else ''} |")
     return "\n".join(rows)
+
+
+def outcome_cell(r: dict) -> str:
+    """How often the rollouts get the play's outcome right, and the two ways of getting it wrong."""
+    if "outcome_accuracy" not in r:
+        return "—"
+    return f"{r['outcome_accuracy']:.2f} ({r['false_success']} false success, {r['false_failure']} false failure)"
 
 
 def plan_table(plan: dict) -> str:
@@ -87,7 +94,10 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") 
              "### Prediction (Table 1, I-PHYRE columns)", "",
              f"`nff iphyre evaluate --ckpt {args.ckpt} --json out/results/iphyre/eval.json` — centres of moving objects in "
              "canvas units (px / 600), every play rolled out from its initial scene with its true elimination times, "
-             "over each play's recorded frames (mean ± SEM over plays).", "", eval_table(ev), "", bonds, "",
+             "over each play's recorded frames (mean ± SEM over plays). \"Outcome right\": how often the whole "
+             "150-frame rollout gets the play's recorded outcome, read as the planner reads it (solved when every "
+             "ball's centre goes below the canvas); the constant-velocity row, where nothing moves, calls every "
+             "play a failure.", "", eval_table(ev), "", bonds, "",
              "### Force responses (Fig. A1)", "",
              f"`nff iphyre forces --ckpt {args.ckpt} --out out/results/iphyre/forces.png`: the ball's acceleration from "
              "the block (canvas units / s², y down; gravity alone is {:.3f}): at contact {:.3f}, 20 px apart {:.3f}; "
@@ -116,13 +126,15 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") 
             lines.append("")
     if plan:
         lines += ["### Interactive planning (Table A5)", "",
-                  f"`nff iphyre plan --ckpt {args.ckpt} --trials {plan_cfg['trials']} --candidates {plan_cfg['candidates']} "
+                  f"`nff iphyre plan --ckpt {args.plan_ckpt} --trials {plan_cfg['trials']} --candidates {plan_cfg['candidates']} "
                   f"--refine-epochs {plan_cfg['refine_epochs']}"
                   + (f" --step-size {plan_cfg['step_size']}" if plan_cfg["step_size"] else "")
                   + f" --out {args.plan}` (two shards, `--shard 0/2` and `1/2`): cumulative success "
                   f"1 − Π(1 − p_i), mean ± SEM over {plan['games']} cross games, {plan['trials']} trial(s) each"
                   + (f" (not planned: {', '.join(plan['missing'])})" if plan["missing"] else "")
-                  + (f"; peak memory {rss_p:.2f} GiB per shard" if rss_p else "") + ".", "", plan_table(plan), ""]
+                  + (f"; peak memory {rss_p:.2f} GiB per shard" if rss_p else "") + "."
+                  + ("" if args.plan_ckpt == args.ckpt else f" Planned with `{args.plan_ckpt}`, not the checkpoint "
+                     "evaluated above (every record names it by sha256)."), "", plan_table(plan), ""]
     return "\n".join(lines)
 
 
@@ -190,9 +202,15 @@ def card(ev, args, ck, rss_t) -> str:
         f"- **Metrics** (`python scripts/iphyre_results.py`): within RMSE {fmt(w, 'rmse')}, cross RMSE {fmt(c, 'rmse')} "
         "(paper 0.048 / 0.131); constant velocity "
         f"{fmt(ev['within_static'], 'rmse')} / {fmt(ev['cross_static'], 'rmse')}; {c.get('diverged', 0)} cross plays diverged "
-        "and are left out of both (see docs/RESULTS.md).",
-        f"- **Limits**: trained for {hist['epoch'][-1]} of the paper's 3000 epochs; long rollouts (up to 15 s) accumulate "
-        "contact errors; springs and joints between two moving bodies (`impulse_spring`, `impulse_pendulum`, never "
+        "and are left out of both (see docs/RESULTS.md)"
+        + (f"; the whole rollout gets the play's outcome right on {w['outcome_accuracy']:.0%} of within and "
+           f"{c['outcome_accuracy']:.0%} of cross plays" if "outcome_accuracy" in c else "") + ".",
+        *([] if args.plan_ckpt == args.ckpt else [
+            f"- **Planning** (Table A5 in docs/RESULTS.md) was run with `{args.plan_ckpt}`, an earlier checkpoint "
+            "(its records name it by sha256), not with this one."]),
+        "- **Limits**: " + (f"trained for {hist['epoch'][-1]} of the paper's 3000 epochs; " if hist["epoch"][-1] < 3000 else "")
+        + "long rollouts (up to 15 s) accumulate contact errors (a resting ball that drifts off its ledge falls "
+        "for the rest of the play); springs and joints between two moving bodies (`impulse_spring`, `impulse_pendulum`, never "
         "seen in training) send the rollouts off. See docs/RESULTS.md.", ""])
 
 
@@ -210,10 +228,13 @@ def main() -> None:
     ap.add_argument("--train-cmd", default="nff iphyre train --config models/iphyre/config.json --out runs/iphyre",
                     help="the command that trained --ckpt, quoted in the section and the card")
     ap.add_argument("--train-where", default="2 CPU cores", help="where it trained, e.g. 'one thread of this machine'")
+    ap.add_argument("--plan-ckpt", default=None,
+                    help="the checkpoint that planned --plan (default --ckpt); its sha256 must be the records'")
     ap.add_argument("--reuse", action="store_true",
                     help="reuse the measurements under --out that are newer than --ckpt (re-render the planning rows only)")
     args = ap.parse_args()
-    from nff_vision.core.checkpoint import load_model
+    args.plan_ckpt = args.plan_ckpt or args.ckpt
+    from nff_vision.core.checkpoint import fingerprint, load_model
     from nff_vision.domains.iphyre import forces as F
     from nff_vision.domains.iphyre.api import evaluate
     from nff_vision.domains.iphyre.plan import PlanConfig, summary
@@ -237,6 +258,9 @@ def main() -> None:
         if "trials_by_game" in plan:
             raise SystemExit(f"{args.plan}: the records hold different numbers of trials ({plan['trials_by_game']}); "
                              "finish extending them before rendering")
+        if plan["ckpt_sha256"] != fingerprint(args.plan_ckpt):
+            raise SystemExit(f"{args.plan} was not planned with {args.plan_ckpt} (records: sha256 "
+                             f"{plan['ckpt_sha256']}; scripts/iphyre_plan_fingerprint.py names it in older records)")
         plan["missing"] = [g for g in cfg.game_list() if not (Path(args.plan) / f"{g}.json").exists()]
         write_json(out / "plan.json", plan)
     block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log),

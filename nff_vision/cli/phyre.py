@@ -136,7 +136,7 @@ def _score(args: argparse.Namespace) -> None:
 
 
 def _plan(args: argparse.Namespace) -> None:
-    from ..core.checkpoint import load_model
+    from ..core.checkpoint import fingerprint, load_model
     from ..domains.phyre import plan
     from ..domains.phyre.bridge import PhyreWorker
     from .common import report
@@ -150,7 +150,8 @@ def _plan(args: argparse.Namespace) -> None:
                               tasks_per_template=args.tasks_per_template, seed=args.seed)
         nff = load_model(args.nff)
         clf = None if args.classifier == "none" else load_model(args.classifier)
-        plan.run(args.out, nff, clf, cfg, shard=(i, n))
+        models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}
+        plan.run(args.out, nff, clf, cfg, shard=(i, n), models=models)
     try:
         with PhyreWorker() as w:
             res = plan.merge(args.out, w)

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from ..config import to_dict
-from ..io import atomic_path
+from ..io import atomic_path, sha256_file
 from .parallel import is_main
 from .registry import create_model
 
@@ -40,6 +40,22 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         if key not in ckpt:
             raise ValueError(f"checkpoint {path} lacks the field {key!r}")
     return ckpt
+
+
+def fingerprint(path: str | os.PathLike) -> str:
+    """The sha256 of a checkpoint file: what planning records keep to name the model that made them."""
+    read_checkpoint(path)  # a missing or unreadable file fails here, by name
+    return sha256_file(path)
+
+
+def same_model(record: str, recorded: str | None, now: str) -> None:
+    """Refuses to add to ``record`` (a planning record) with another model than the one that started it."""
+    if recorded is None:
+        raise ValueError(f"{record} does not name the checkpoint that planned it (no fingerprint); plan into a new "
+                         f"--out, or add the sha256 of that checkpoint to it if you know which one it was")
+    if recorded != now:
+        raise ValueError(f"{record} was planned with another checkpoint (sha256 {recorded[:12]}…, this one "
+                         f"{now[:12]}…); plan into a new --out")
 
 
 def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", integrator: Any = None,

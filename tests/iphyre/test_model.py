@@ -102,3 +102,21 @@ def test_a_rollout_counts_as_diverged_only_within_its_recorded_frames():
     pred[2, 4, 1, 1] = float("nan")  # NaN anywhere
     pred[3, 4, 0, 1] = 0.5 + 2 * FAR  # blown up after its 3 recorded frames (a ball falling on): kept
     assert stayed(pred, torch.tensor([5, 5, 5, 3])).tolist() == [True, False, False, True]
+
+
+def test_the_outcome_of_a_rollout_is_read_as_the_planner_reads_it():
+    from nff_vision.core.data import Trajectories
+    from nff_vision.domains.iphyre.api import outcome, predicted_success
+
+    pred = torch.full((3, 4, 3, 3), 0.5)  # 3 plays, 4 frames, objects: ball, ball, bar
+    pred[0, 2, 0, 1] = pred[0, 3, 1, 1] = 1.2  # both balls out, at different frames: solved
+    pred[1, 1, 0, 1] = 1.2  # one ball of two out: not solved
+    pred[1, :, 1, 1] = float("nan")
+    pred[2, 3, :2, 1] = 0.99  # both just inside the canvas: not solved
+    pred[2, 1, 2, 1] = 3.0  # a bar out does not count
+    ball = torch.tensor([[1.0, 1.0, 0.0]] * 3)
+    assert predicted_success(pred, ball).tolist() == [True, False, False]
+    traj = Trajectories(pred, torch.zeros_like(pred), torch.full((3,), 4), torch.ones(3, 3, dtype=torch.bool), 0.1,
+                        {"ball": ball})
+    got = outcome(pred, traj, torch.tensor([True, True, False]))
+    assert got == {"outcome_accuracy": 2 / 3, "false_success": 0, "false_failure": 1}

@@ -102,6 +102,27 @@ def test_more_trials_extend_a_record_as_one_longer_run_would(trained, tmp_path):
     assert P.summary(tmp_path / "whole", three)["trials"] == 3 and "trials_by_game" not in P.summary(tmp_path / "whole", three)
 
 
+def test_a_record_is_only_extended_with_the_checkpoint_that_planned_it(trained, tmp_path):
+    from nff_vision.core.checkpoint import fingerprint
+
+    one = P.PlanConfig(candidates=16, rounds=2, trials=1, games="support", refine_epochs=2)
+    P.run(trained, tmp_path, one, progress=False)
+    rec = json.loads((tmp_path / "support.json").read_text())
+    assert rec["ckpt_sha256"] == fingerprint(trained) == P.summary(tmp_path, one)["ckpt_sha256"]
+    other = tmp_path / "other.pt"
+    ck = torch.load(trained, weights_only=False)
+    next(iter(ck["state_dict"].values())).add_(1e-3)  # another model of the same shape
+    torch.save(ck, other)
+    two = dataclasses.replace(one, trials=2)
+    with pytest.raises(ValueError, match=r"support.json was planned with another checkpoint"):
+        P.run(other, tmp_path, two, progress=False)
+    del rec["ckpt_sha256"]  # a record from before records named their checkpoint
+    (tmp_path / "support.json").write_text(json.dumps(rec))
+    with pytest.raises(ValueError, match=r"support.json does not name the checkpoint"):
+        P.run(trained, tmp_path, two, progress=False)
+    assert len(json.loads((tmp_path / "support.json").read_text())["success_refined"]) == 1  # nothing was added
+
+
 def test_scoring_ranks_by_predicted_ball_depth():
     torch.manual_seed(0)
     m = create_model("iphyre_nff", SMALL)

@@ -200,6 +200,16 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
     bad.write_text(bad.read_text()[:50])
     with pytest.raises(ValueError, match=f"record {bad} is corrupt"):
         plan.merge(tmp_path / "c")
+    # a run resumes only with the checkpoints that started it (plan.json names them by sha256)
+    shutil.copytree(root / "whole", tmp_path / "m")
+    meta = json.loads((tmp_path / "m" / "plan.json").read_text())
+    with pytest.raises(ValueError, match=r"\(nff\) does not name the checkpoint"):  # planned before it was kept
+        plan.run(tmp_path / "m", None, None, cfg, progress=False, models={"nff": "b" * 64})
+    (tmp_path / "m" / "plan.json").write_text(json.dumps({**meta, "models": {"nff": "a" * 64}}))
+    with pytest.raises(ValueError, match=r"\(nff\) was planned with another checkpoint \(sha256 aaaaaaaaaaaa"):
+        plan.run(tmp_path / "m", None, None, cfg, progress=False, models={"nff": "b" * 64})
+    with pytest.raises(ValueError, match="planned with a nff checkpoint"):
+        plan.run(tmp_path / "m", None, None, cfg, progress=False)
     with pytest.raises(ValueError, match="candidates=0"):
         plan.PlanConfig(candidates=0)
     with pytest.raises(ValueError, match="shard 2/2"):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from pathlib import Path
@@ -93,6 +94,22 @@ def stayed(pred: torch.Tensor, length: torch.Tensor) -> torch.Tensor:
     return torch.isfinite(pred).flatten(1).all(1) & ~((off >= FAR) & frames).any(1)
 
 
+def predicted_success(pred: torch.Tensor, ball: torch.Tensor) -> torch.Tensor:
+    """``[S]`` the game's outcome read off rollouts ``pred`` ``[S, T, N, 3]``, as the planner reads it: every
+    ball (``ball`` ``[S, N]``) has its centre below the canvas (y > 1, y down) at some frame."""
+    deepest = pred[..., 1].nan_to_num(-math.inf).amax(1)  # [S, N]
+    return torch.where(ball > 0.5, deepest > 1.0, True).all(1)
+
+
+def outcome(pred: torch.Tensor, traj: Trajectories, success: torch.Tensor) -> dict[str, Any]:
+    """How often rollouts ``pred`` get each play's recorded outcome ``success`` ``[S]`` right (``outcome_accuracy``),
+    and how many they call solved that failed (``false_success``) or failed that were solved (``false_failure``)."""
+    said = predicted_success(pred, traj.ctx["ball"]).cpu()
+    success = success.cpu().bool()
+    return {"outcome_accuracy": float((said == success).double().mean()),
+            "false_success": int((said & ~success).sum()), "false_failure": int((~said & success).sum())}
+
+
 def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
     """Table 1 metrics on the centres (canvas units) of moving objects, each trajectory's own length; plus
     the RMSE of moving bars' orientations (rad, unwrapped, never clipped)."""
@@ -111,7 +128,8 @@ def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
 def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
              splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True) -> dict[str, dict[str, Any]]:
     """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
-    times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest).
+    times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest). Each row
+    also says how often the rollouts get the play's outcome right (``outcome``: what planning relies on).
 
     Plays whose rollout diverged (NaN, inf, or a centre ``FAR`` canvas widths off) are counted and named
     (``diverged``, ``diverged_plays``) and left out of both rows, so that the two rows cover the same plays.
@@ -133,10 +151,12 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         if not finite.any():
             raise FloatingPointError(f"{path}: every rollout of the model diverged (NaN, inf or {FAR} canvases off)")
         diverged = [f"{g}#{i}" for i, g in enumerate(arrays["game"]) if not finite[i]]
+        success = torch.as_tensor(arrays["success"])[finite]
         if diverged:  # reported, and both rows below cover the same finite plays
             pred, traj = pred[finite], traj.select(finite)
-        out[split] = {**metrics(pred, traj), "rollout_s": wall, "diverged": len(diverged), "diverged_plays": diverged}
+        out[split] = {**metrics(pred, traj), **outcome(pred, traj, success), "rollout_s": wall,
+                      "diverged": len(diverged), "diverged_plays": diverged}
         if baseline:
             still = traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
-            out[f"{split}_static"] = metrics(still, traj)
+            out[f"{split}_static"] = {**metrics(still, traj), **outcome(still, traj, success)}
     return out

@@ -140,6 +140,19 @@ def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, see
     return tuned.eval()
 
 
+def draw_candidates(n_eliminable: int, k: int, rng: np.random.Generator) -> np.ndarray:
+    """``[k, E]`` random elimination sequences: one round's candidates."""
+    return np.stack([sample_actions(n_eliminable, rng) for _ in range(k)])
+
+
+def first_pick(model: torch.nn.Module, game: str, cfg: PlanConfig, trial: int) -> list[float]:
+    """The sequence the model executes in round 1 of ``trial`` (the same for the fixed and refined variants):
+    replaying it against a record checks which model planned that record."""
+    rng = np.random.default_rng([cfg.seed, G.all_games().index(game), trial])
+    cands = draw_candidates(len(eliminable_centres(game)), cfg.candidates, rng)
+    return cands[int(np.argmax(score(model, initial_scene(game), game, cands, cfg.chunk_frames)))].tolist()
+
+
 def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig, first_trial: int = 0) -> dict[str, Any]:
     """Trials ``first_trial .. cfg.trials - 1`` of one game (each seeded by its index alone, so trials planned
     later extend a record exactly); returns per-variant success per round ``[trials, rounds]`` and the actions."""
@@ -152,7 +165,7 @@ def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig, first_trial: i
         rng = np.random.default_rng([cfg.seed, gi, trial])
         tuned, observed = model, []
         for r in range(cfg.rounds):
-            cands = np.stack([sample_actions(E, rng) for _ in range(cfg.candidates)])
+            cands = draw_candidates(E, cfg.candidates, rng)
             fixed_scores = score(model, scene, game, cands, cfg.chunk_frames)
             picks = {"fixed": cands[int(np.argmax(fixed_scores))], "random": cands[int(rng.integers(len(cands)))]}
             picks["refined"] = picks["fixed"] if tuned is model else \
@@ -180,20 +193,23 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
     a record of the same config with fewer trials gets only the missing ones).
 
     ``shard = (i, n)`` plans only every n-th game from the i-th; the summary covers every record present.
+    Each record keeps the sha256 of ``ckpt`` (``ckpt_sha256``) and is only extended with that checkpoint.
     """
     i, n = shard
     if not 0 <= i < n:
         raise ValueError(f"shard must be i/n with 0 <= i < n, got {i}/{n}")
-    from ...core.checkpoint import load_model
+    from ...core.checkpoint import fingerprint, load_model, same_model
 
     model = load_model(ckpt, step_size=cfg.step_size or None)  # step_size 0: the checkpoint's own step
+    sha = fingerprint(ckpt)
     out_dir = Path(out_dir)
     for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):
         path = out_dir / f"{game}.json"
         if not path.exists():
-            write_json(path, plan_game(model, game, cfg))
+            write_json(path, {**plan_game(model, game, cfg), "ckpt_sha256": sha})
             continue
         rec = json.loads(path.read_text())
+        same_model(str(path), rec.get("ckpt_sha256"), sha)
         done = from_dict(PlanConfig, rec["config"])
         if dataclasses.replace(done, trials=cfg.trials) != cfg or done.trials > cfg.trials:
             diff = config_diff(rec["config"], to_dict(cfg))
@@ -216,13 +232,15 @@ def summary(out_dir: str | os.PathLike, cfg: PlanConfig) -> dict[str, Any]:
     """Cumulative success per round (mean ± SEM over games; SEM None for one game) of every variant.
 
     ``trials`` is what the records hold: one count, or a sorted list of counts while a directory is being
-    extended (``trials_by_game`` then says which game has how many)."""
+    extended (``trials_by_game`` then says which game has how many); ``ckpt_sha256`` the checkpoint that
+    planned them (a list where records of several meet; "None" for records from before it was kept)."""
     recs = [json.loads((Path(out_dir) / f"{g}.json").read_text()) for g in cfg.game_list()
             if (Path(out_dir) / f"{g}.json").exists()]
     held = {r["game"]: len(r["success_refined"]) for r in recs}
     counts = sorted(set(held.values()))
+    shas = sorted({str(r.get("ckpt_sha256")) for r in recs})
     out: dict[str, Any] = {"games": len(recs), "trials": counts[0] if len(counts) == 1 else counts,
-                           "candidates": cfg.candidates}
+                           "candidates": cfg.candidates, "ckpt_sha256": shas[0] if len(shas) == 1 else shas}
     if len(counts) > 1:
         out["trials_by_game"] = held
     for v in VARIANTS:

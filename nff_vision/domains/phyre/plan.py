@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from ...config import config_diff
+from ...core.checkpoint import same_model
 from ...io import write_json
 from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, is_invalid, is_solved
 from .api import predict_states
@@ -124,8 +125,11 @@ def task_file(out: Path, task_id: str) -> Path:
 
 
 def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tuple[int, int] = (0, 1),
-        progress: bool = True) -> list[str]:
-    """Plans this shard's tasks that have no record yet; returns the fold's (chosen) test tasks."""
+        progress: bool = True, models: dict[str, str] | None = None) -> list[str]:
+    """Plans this shard's tasks that have no record yet; returns the fold's (chosen) test tasks.
+
+    ``models`` names the checkpoints (e.g. ``{"nff": sha256, "classifier": sha256}``); kept in ``plan.json``,
+    a run is only resumed with the same ones."""
     from tqdm import tqdm
 
     from .bridge import PhyreWorker
@@ -137,13 +141,17 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
         raise ValueError(f"shard {i}/{n}: need 0 <= i < n")
     with PhyreWorker() as w:
         tasks = test_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
-        plan = {"config": dataclasses.asdict(cfg), "tasks": tasks}
+        plan = {"config": dataclasses.asdict(cfg), "tasks": tasks, "models": models or {}}
         if (out / "plan.json").exists():
             old = json.loads((out / "plan.json").read_text())
             if old["config"] != plan["config"]:
                 diff = config_diff(old["config"], plan["config"])
                 raise ValueError(f"{out} holds a plan with another config ({diff}); resume it with that config or "
                                  "plan into a new --out directory")
+            for role in sorted(set(plan["models"]) | set(old.get("models", {}))):
+                if role not in plan["models"]:
+                    raise ValueError(f"{out / 'plan.json'} was planned with a {role} checkpoint; resume it with one")
+                same_model(f"{out / 'plan.json'} ({role})", old.get("models", {}).get(role), plan["models"][role])
         else:
             write_json(out / "plan.json", plan)
         cache = action_cache(w)
@@ -174,7 +182,7 @@ def merge(out_dir: str | os.PathLike, worker=None) -> dict:
         raise FileNotFoundError(f"{out}: {len(missing)} of {len(tasks)} tasks have no record yet "
                                 f"(e.g. {missing[:3]}); run the remaining shards first")
     records = [read_record(task_file(out, t)) for t in tasks]
-    res: dict = {"tasks": len(tasks), "config": plan["config"]}
+    res: dict = {"tasks": len(tasks), "config": plan["config"], "models": plan.get("models", {})}
     for name in records[0]["attempts"]:
         ev = Evaluator(tasks)
         log_i, log_s = [], []
