@@ -30,7 +30,8 @@ def row(name: str, ckpt: str, ev: dict) -> str:
         gone = f" ({r['diverged']} diverged)" if r.get("diverged") else ""
         cells.append(f"{r['rmse']:.3f} ± {r['rmse_sem']:.3f} / {r['fpe']:.3f} / {r['r']:.3f}{gone}")
     minutes = f"{wall / 60:.1f}" if wall else "?"
-    return f"| {name} | {integ} | {epochs} | {tc.get('augment') or '—'} | {minutes} | {cells[0]} | {cells[1]} |"
+    right = " / ".join(f"{ev[s]['outcome_accuracy']:.2f}" for s in ("within", "cross"))
+    return f"| {name} | {integ} | {epochs} | {tc.get('augment') or '—'} | {minutes} | {cells[0]} | {cells[1]} | {right} |"
 
 
 def main() -> None:
@@ -46,10 +47,11 @@ def main() -> None:
     cmd = ablation_command("iphyre_ablation.py", args.run)
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
              "this run on the same plays, less each row's diverged ones; RMSE ± SEM / FPE / R over moving objects' "
-             "centres; paper NFF within "
+             "centres; outcome right: how often the whole rollout gets the play's outcome, as the planner reads it; "
+             "paper NFF within "
              "0.048 / 0.042 / 0.997, cross 0.131 / 0.111 / 0.980):", "",
-             "| run | integrator | epochs | augmentation | train min | within RMSE / FPE / R | cross RMSE / FPE / R |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "| run | integrator | epochs | augmentation | train min | within RMSE / FPE / R | cross RMSE / FPE / R | "
+             "outcome right (within / cross) |", "| --- " * 8 + "|"]
     lines += [row(name, ckpt, evals[name]) for name, ckpt in runs]
     if args.note:
         lines += ["", args.note]

@@ -208,7 +208,8 @@ def card(ev, args, ck, rss_t) -> str:
         *([] if args.plan_ckpt == args.ckpt else [
             f"- **Planning** (Table A5 in docs/RESULTS.md) was run with `{args.plan_ckpt}`, an earlier checkpoint "
             "(its records name it by sha256), not with this one."]),
-        "- **Limits**: " + (f"trained for {hist['epoch'][-1]} of the paper's 3000 epochs; " if hist["epoch"][-1] < 3000 else "")
+        "- **Limits**: " + (f"trained for {hist['epoch'][-1]} of the paper's 3000 epochs (the I-PHYRE ablation in docs/RESULTS.md "
+                             "compares a 3000-epoch run); " if hist["epoch"][-1] < 3000 else "")
         + "long rollouts (up to 15 s) accumulate contact errors (a resting ball that drifts off its ledge falls "
         "for the rest of the play); springs and joints between two moving bodies (`impulse_spring`, `impulse_pendulum`, never "
         "seen in training) send the rollouts off. See docs/RESULTS.md.", ""])
