@@ -145,11 +145,15 @@ def draw_candidates(n_eliminable: int, k: int, rng: np.random.Generator) -> np.n
     return np.stack([sample_actions(n_eliminable, rng) for _ in range(k)])
 
 
+def trial_rng(cfg: PlanConfig, game: str, trial: int) -> np.random.Generator:
+    """A trial's random stream, seeded by its index alone (so trials planned later extend a record exactly)."""
+    return np.random.default_rng([cfg.seed, G.all_games().index(game), trial])
+
+
 def first_pick(model: torch.nn.Module, game: str, cfg: PlanConfig, trial: int) -> list[float]:
     """The sequence the model executes in round 1 of ``trial`` (the same for the fixed and refined variants):
     replaying it against a record checks which model planned that record."""
-    rng = np.random.default_rng([cfg.seed, G.all_games().index(game), trial])
-    cands = draw_candidates(len(eliminable_centres(game)), cfg.candidates, rng)
+    cands = draw_candidates(len(eliminable_centres(game)), cfg.candidates, trial_rng(cfg, game, trial))
     return cands[int(np.argmax(score(model, initial_scene(game), game, cands, cfg.chunk_frames)))].tolist()
 
 
@@ -158,11 +162,10 @@ def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig, first_trial: i
     later extend a record exactly); returns per-variant success per round ``[trials, rounds]`` and the actions."""
     scene = initial_scene(game)
     E = len(eliminable_centres(game))
-    gi = G.all_games().index(game)
     success = {v: np.zeros((cfg.trials - first_trial, cfg.rounds), bool) for v in VARIANTS}
     executed: dict[str, list] = {v: [] for v in VARIANTS}
     for row, trial in enumerate(range(first_trial, cfg.trials)):
-        rng = np.random.default_rng([cfg.seed, gi, trial])
+        rng = trial_rng(cfg, game, trial)
         tuned, observed = model, []
         for r in range(cfg.rounds):
             cands = draw_candidates(E, cfg.candidates, rng)
