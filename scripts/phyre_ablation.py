@@ -53,7 +53,11 @@ def row(name: str, ckpt: str, res: dict) -> str:
     meta, epochs = ck.get("meta", {}), epochs_run(ck)
     wall = meta.get("wall_s")
     kept = f" (weights of epoch {meta['selected_epoch']})" if meta.get("selected_epoch", epochs) != epochs else ""
-    train = f"{meta.get('n_train', '?')} rollouts, {epochs} epochs{kept}, {wall / 60:.0f} min" if wall else "?"
+    seg = ck.get("train_config", {}).get("segment", 2)
+    what = f"{epochs} epochs" + ("" if seg == 2 else f" of {seg}-frame segments") + kept
+    train = f"{meta.get('n_train', '?')} rollouts, {what}, {wall / 60:.0f} min" if wall else "?"
+    if ck.get("train_config", {}).get("init"):
+        train = f"from `{ck['train_config']['init']}`, then {train}"
     return f"| {name} | {recipe(ck)} | {train} | {cells(res['within'])} | {cells(res['cross'])} |"
 
 

@@ -33,6 +33,8 @@ SETUP_WORDS = {"ball_cross_template": ("Cross-template", "its 5 test templates")
 # the two held-out sets the scorers are judged on: tasks held out of training, and the fold's test tasks
 SCORER_SETS = {"ball_cross_template": ("within-template", "cross-template"),
                "ball_within_template": ("within-template, held-out training tasks", "within-template, test tasks")}
+ANALYTIC_WORDS = {"touching": "reached goals first, by frames touching",
+                  "margin": "deepest overlap first"}
 ROLLOUT_WORDS = {"true": "real rollouts", "nff": "NFF-predicted rollouts", "both": "real and NFF-predicted rollouts"}
 NAMES = {"random": "random order of the same candidates", "analytic": "NFF rollouts + analytic goal scorer",
          "classifier": "NFF rollouts + rollout classifier"}
@@ -43,7 +45,10 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
     setup, fold = res["config"]["setup"], res["config"]["fold"]
     lines = ["| ranking | AUCCESS (ours) | AUCCESS by phyre.Evaluator | solved at 1st attempt (%) | solved within 100 (%) |",
              "| --- | --- | --- | --- | --- |"]
+    order = res["config"].get("analytic", "margin")  # plans before 2026-12-17 ranked by the margin
     for key, label in NAMES.items():
+        if key == "analytic":
+            label += f" ({ANALYTIC_WORDS[order]})"
         if key in res:
             r = res[key]
             lines.append(f"| {label} | {r['auccess']:.2f} | {r['auccess_phyre']:.2f} | {r['solved_at_1']:.1f} | "
@@ -114,7 +119,7 @@ def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> s
     which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of {templates}"
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
-`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier} --out {args.plan}`
+`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""} --out {args.plan}`
 (classifier {classifier_line(Path(args.classifier), rss_c)}).
 
 {name} fold {cfg['fold']}, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's

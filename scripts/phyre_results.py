@@ -66,8 +66,10 @@ def per_task(ck: dict) -> str:
 def training_line(ck: dict, rss: float | None) -> str:
     meta, tc = ck.get("meta", {}), ck.get("train_config", {})
     loss = f"robust loss scale {tc['robust_scale']:g}" if tc.get("robust_scale") else "MSE"
-    return (f"{meta.get('n_train', '?')} training rollouts of {meta.get('train_tasks', '?')} tasks "
-            f"({meta.get('val_tasks', '?')} tasks held out), {epochs_run(ck)} epochs of 2-frame segments"
+    start = (f"fine-tuned from `{tc['init']}`" + (f" (sha256 {meta['init_sha256'][:12]}…)" if "init_sha256" in meta
+                                                  else "") + ": ") if tc.get("init") else ""
+    return (f"{start}{meta.get('n_train', '?')} training rollouts of {meta.get('train_tasks', '?')} tasks "
+            f"({meta.get('val_tasks', '?')} tasks held out), {epochs_run(ck)} epochs of {tc.get('segment', 2)}-frame segments"
             + (f" (weights of epoch {meta['selected_epoch']}, the lowest validation loss)" if "selected_epoch" in meta else "")
             + " in batches of "
             f"{tc.get('batch_size')} grouped by task, {loss}, Adam {tc.get('lr')} cosine to {tc.get('lr_min')}; "

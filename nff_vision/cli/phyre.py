@@ -57,6 +57,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th task from the i-th")
     pl.add_argument("--merge", action="store_true", help="only combine the records into AUCCESS")
     pl.add_argument("--seed", type=int, default=0, help="of the random baseline's orders")
+    pl.add_argument("--analytic", default="touching", choices=("touching", "margin"),
+                    help="the analytic scorer's order: touching = reached first, by frames touching (default); "
+                         "margin = deepest overlap first (plans before 2026-12-17)")
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_plan)
 
@@ -147,7 +150,7 @@ def _plan(args: argparse.Namespace) -> None:
         raise ValueError(f"--shard {args.shard!r}: expected i/n, e.g. 0/2") from None
     if not args.merge:
         cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
-                              tasks_per_template=args.tasks_per_template, seed=args.seed)
+                              tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic)
         nff = load_model(args.nff)
         clf = None if args.classifier == "none" else load_model(args.classifier)
         models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}

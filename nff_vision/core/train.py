@@ -19,6 +19,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from ..config import to_dict
+from ..io import sha256_file
 from .augment import get_augment
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import Trajectories, segments
@@ -50,6 +51,9 @@ class TrainConfig:
     # few unlearnable segments (N-body close encounters) stop dominating the gradient. 0 = the plain MSE over
     # the batch (the paper's). Not in the paper; ablation in docs/RESULTS.md.
     robust_scale: float = 0.0
+    # a checkpoint whose weights a new run starts from (fine-tuning, e.g. on longer segments); "" = fresh
+    # weights. A resumed run continues from its own last.pt and ignores it.
+    init: str = ""
 
     def __post_init__(self) -> None:
         if not self.robust_scale >= 0:
@@ -114,6 +118,16 @@ def epoch_order(segs: Trajectories, cfg: TrainConfig, epoch: int) -> torch.Tenso
     return perm[torch.argsort(rank[perm], stable=True)]
 
 
+def init_weights(model: nn.Module, path: str | Path) -> None:
+    """Loads the weights of checkpoint ``path`` into ``model`` (``train.init``); they must fit it exactly."""
+    state = read_checkpoint(path)["state_dict"]
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise ValueError(f"train.init={str(path)!r}: its weights do not fit this model "
+                         f"({str(e).splitlines()[0]}); start from a checkpoint of the same model config") from None
+
+
 def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
         val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
         progress: bool = True, until: int | None = None, until_step: int | None = None,
@@ -146,7 +160,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch, eta_min=cfg.lr_min)
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
-    start_epoch, start_step, partial, best, wall0 = 0, 0, 0.0, math.inf, 0.0
+    start_epoch, start_step, partial, best, wall0, init_sha = 0, 0, 0.0, math.inf, 0.0, None
     last = out_dir / "last.pt"
     if resume and last.exists():
         ck = read_checkpoint(last)
@@ -160,7 +174,12 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         start_epoch, history, best = ck["epoch"], ck["history"], ck["best_val"]
         start_step, partial = ck.get("step", 0), ck.get("partial_loss", 0.0)
         wall0 = ck.get("wall_s", history["wall_s"][-1] if history["wall_s"] else 0.0)
-    extra = {"train_config": to_dict(cfg), "meta": meta or {}}
+        init_sha = ck.get("meta", {}).get("init_sha256")
+    elif cfg.init:
+        init_weights(model, cfg.init)
+        init_sha = sha256_file(cfg.init)
+    meta = {**(meta or {}), **({"init_sha256": init_sha} if init_sha else {})}
+    extra = {"train_config": to_dict(cfg), "meta": meta}
 
     def checkpoint(epoch: int, step: int = 0, partial_loss: float = 0.0) -> None:
         save_checkpoint(last, model, optimizer=opt.state_dict(), scheduler=sched.state_dict(), epoch=epoch,

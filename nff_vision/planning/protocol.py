@@ -10,7 +10,7 @@ with s_k the fraction of tasks solved within their first k valid attempts.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Iterable, Sequence
 
 MAX_TEST_ATTEMPTS = 100
 SOLVED, INVALID, NOT_SOLVED = 1, 0, -1
@@ -22,6 +22,21 @@ def is_solved(status: int) -> bool:
 
 def is_invalid(status: int) -> bool:
     return int(status) == INVALID
+
+
+def attempts_in_order(statuses: Iterable[int]) -> list[int]:
+    """The valid attempts of a ranking submitted in order, as an agent may make them: invalid actions use no
+    attempt, and submission stops at the first solved one or after ``MAX_TEST_ATTEMPTS`` valid ones.
+    ``statuses`` (of the ranked actions) is read lazily, so a generator that simulates them on demand stops
+    being simulated there."""
+    out: list[int] = []
+    for s in statuses:
+        if is_invalid(s):
+            continue
+        out.append(int(s))
+        if is_solved(s) or len(out) == MAX_TEST_ATTEMPTS:
+            break
+    return out
 
 
 class Evaluator:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from nff_vision.cli.main import main
-from nff_vision.core.checkpoint import load_model, read_checkpoint
+from nff_vision.core.checkpoint import fingerprint, load_model, read_checkpoint, save_checkpoint
 from nff_vision.core.metrics import trajectory_metrics
 from nff_vision.core.registry import create_model
 from nff_vision.core.data import segments
@@ -100,6 +100,29 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
         assert torch.allclose(a, b, atol=1e-6), k
     with pytest.raises(ValueError, match="another training config"):
         fit(model(), tr, TrainConfig(epochs=8, batch_size=512), tmp_path / "part", progress=False)
+
+
+def test_training_can_start_from_another_checkpoints_weights(nbody_data, tmp_path):
+    tr = load_trajectories(nbody_data / "train.npz").select(slice(0, 8))
+
+    def model(hidden=16, seed=0):
+        torch.manual_seed(seed)
+        return create_model("nbody_nff", {**SMALL_MODEL, "hidden": hidden})
+
+    src = model(seed=1)
+    save_checkpoint(tmp_path / "src.pt", src)
+    tuned = model(seed=2)
+    # lr 0: the run changes nothing, so the weights it ends with are the ones it started from
+    fit(tuned, tr, TrainConfig(epochs=1, batch_size=512, lr=0.0, lr_min=0.0, init=str(tmp_path / "src.pt")),
+        tmp_path / "tuned", progress=False)
+    for (k, a), b in zip(src.state_dict().items(), tuned.state_dict().values()):
+        assert torch.equal(a, b), k
+    tuned_ck = read_checkpoint(tmp_path / "tuned" / "last.pt")
+    assert tuned_ck["train_config"]["init"] == str(tmp_path / "src.pt")
+    assert tuned_ck["meta"]["init_sha256"] == fingerprint(tmp_path / "src.pt")  # which weights, not only where
+    with pytest.raises(ValueError, match=r"train.init=.*src.pt.*do not fit this model"):
+        fit(model(hidden=8), tr, TrainConfig(epochs=1, batch_size=512, init=str(tmp_path / "src.pt")),
+            tmp_path / "other", progress=False)
 
 
 def test_cli_evaluate_writes_json(trained, nbody_data, tmp_path, capsys):

@@ -66,6 +66,42 @@ def test_analytic_scorer_agrees_with_the_simulator_on_true_rollouts(small):
     assert total == 60 and agree / total >= 0.9
 
 
+def test_attempts_in_order_skip_invalid_actions_and_stop_at_a_solution_or_100():
+    from nff_vision.planning.protocol import attempts_in_order
+
+    assert attempts_in_order([0, -1, 0, -1, 1, -1]) == [-1, -1, 1]
+    assert attempts_in_order([-1] * 150) == [-1] * 100
+    seen = []
+
+    def statuses():  # what plan.submit passes: simulated on demand
+        for s in [-1, 0, 1, -1, -1]:
+            seen.append(s)
+            yield s
+
+    assert attempts_in_order(statuses()) == [-1, 1] and seen == [-1, 0, 1]
+
+
+def test_goal_priority_ranks_reached_goals_by_frames_touching_not_by_overlap_depth():
+    from nff_vision.domains.phyre.goal import goal_priority, goal_score
+
+    far = np.full(8, 50.0)
+    gap = np.stack([
+        np.r_[far[:4], [-30.0] * 4],  # reached, 4 frames touching, deep overlap
+        np.r_[far[:2], [1.0] * 6],  # reached, 6 frames touching, barely
+        np.r_[far[:5], [2.0] * 3],  # touching 3 frames only: not reached
+        np.r_[far[:4], [4.0] * 4],  # 1.5 px short of touching
+        far,  # nowhere near
+    ])
+    assert goal_reached(gap).tolist() == [True, True, False, False, False]
+    assert np.argsort(-goal_score(gap)).tolist()[:2] == [0, 1]  # the margin rewards the deep overlap
+    p = goal_priority(gap)
+    assert np.argsort(-p).tolist() == [1, 0, 3, 2, 4]
+    assert (p[:2] >= 0).all() and (p[2:] < 0).all()  # every reached goal above every other candidate
+    assert p[3] == pytest.approx(-1.0 - 1.5) and p[1] == pytest.approx(6 / 9)
+    with pytest.raises(ValueError, match="analytic='depth'"):
+        plan.PlanConfig(analytic="depth")
+
+
 def test_goal_gap_is_the_distance_between_the_moved_masks(small):
     shard = small.shard(2)
     bank = BankBuilder()

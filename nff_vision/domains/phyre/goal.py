@@ -7,6 +7,11 @@ the smallest signed distance from one mask's outline pixels to the other's surfa
 distance field moves with it), taken both ways. A candidate's score is the negated worst gap over its
 best window of ``window`` consecutive frames: it is ``>= -tolerance`` exactly when the objects are seen
 touching in all frames of some window, and otherwise says how close they came.
+
+Planning ranks by ``goal_priority``, not by that margin: beyond touching, a deeper overlap of two predicted
+masks says nothing about success (in a prediction it mostly means one mask sinking into the other), so
+every candidate that reaches the goal ranks alike by depth and is ordered by how many frames the objects
+touch; the others follow, by how close they come. ``scripts/phyre_rank_study.py`` measures both orders.
 """
 from __future__ import annotations
 
@@ -101,3 +106,16 @@ def goal_score(gap: np.ndarray, window: int = WINDOW) -> np.ndarray:
 def goal_reached(gap: np.ndarray, window: int = WINDOW, tolerance: float = TOLERANCE_PX) -> np.ndarray:
     """``[K]`` bool: the goal objects touch in every frame of some ``window`` consecutive frames."""
     return goal_score(gap, window) >= -tolerance
+
+
+def goal_priority(gap: np.ndarray, window: int = WINDOW, tolerance: float = TOLERANCE_PX) -> np.ndarray:
+    """``[K]`` planning order of ``gap`` ``[K, T]`` (higher first): every candidate that ``goal_reached``
+    scores in [0, 1), more frames touching first; every other one below 0, by the px its best window stays
+    above touching (ties broken by frames touching)."""
+    gap = np.asarray(gap, np.float64)
+    touching = (gap <= tolerance).sum(1) / (gap.shape[1] + 1)
+    excess = np.maximum(-goal_score(gap, window) - tolerance, 0.0)
+    return np.where(excess > 0, -1.0 - excess, 0.0) + touching
+
+
+ANALYTIC_ORDERS = {"touching": goal_priority, "margin": goal_score}  # PlanConfig.analytic

@@ -25,9 +25,9 @@ import torch
 from ...config import config_diff
 from ...core.checkpoint import same_model
 from ...io import write_json
-from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, is_invalid, is_solved
+from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order
 from .api import predict_states
-from .goal import goal_gap, goal_score
+from .goal import ANALYTIC_ORDERS, goal_gap
 from .states import BankBuilder, candidate_states
 
 FRAMES = 17  # 1 s apart, phyre's full 1000-step simulation at stride 60
@@ -42,10 +42,15 @@ class PlanConfig:
     tasks_per_template: int = 0  # 0 = every test task; else the first M test tasks of each template
     batch: int = 500  # candidates per NFF rollout batch
     seed: int = 0  # of the random baseline's orders
+    # how the analytic scorer orders candidates (goal.ANALYTIC_ORDERS): "touching" = goal_priority;
+    # "margin" = goal_score, the deepest overlap first (the rule of the plans before 2026-12-17)
+    analytic: str = "touching"
 
     def __post_init__(self) -> None:
         if not 1 <= self.candidates <= 100_000:
             raise ValueError(f"candidates={self.candidates}: the action cache has 100,000 actions; ask for 1 to 100000")
+        if self.analytic not in ANALYTIC_ORDERS:
+            raise ValueError(f"analytic={self.analytic!r}: choose one of {sorted(ANALYTIC_ORDERS)}")
         if self.tasks_per_template < 0 or self.batch < 1:
             raise ValueError(f"tasks_per_template={self.tasks_per_template} must be >= 0 (0 = all) and "
                              f"batch={self.batch} >= 1")
@@ -62,43 +67,53 @@ def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
     return [t for group in per.values() for t in group[: cfg.tasks_per_template]]
 
 
-def rank_candidates(nff, classifier, scene, task_id: str, batch: int = 500) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500,
+                     analytic: str = "touching") -> dict[str, np.ndarray]:
+    """Everything planning reads from the NFF-predicted rollouts of a ``bridge.CandidateScene``'s valid
+    candidates: ``index`` ``[V]`` into ``scene.actions``, the goal objects' ``gap`` ``[V, T]`` (px),
+    ``finite`` ``[V]`` and one ``score_<scorer>`` ``[V]`` per scorer (higher is better; a diverged rollout
+    scores -inf)."""
+    bank = BankBuilder()
+    st = candidate_states(scene, bank, task_id)
+    if len(st["index"]) == 0:
+        return {"index": st["index"], "gap": np.zeros((0, FRAMES)), "finite": np.zeros(0, bool)}
+    pred = predict_states(nff, st, bank, FRAMES, batch=batch, allow_nonfinite=True)
+    b = bank.build()
+    gap = goal_gap(b, st["obj_id"], st["color"][0], pred["com"], pred["rotation"])
+    out = {"index": st["index"], "gap": gap, "finite": pred["finite"],
+           "score_analytic": ANALYTIC_ORDERS[analytic](gap)}
+    if classifier is not None:
+        classifier.attach(b)
+        out["score_classifier"] = classifier.predict(torch.from_numpy(st["obj_id"]),
+                                                     torch.from_numpy(st["color"].astype(np.int64)),
+                                                     torch.from_numpy(pred["com"]).float(),
+                                                     torch.from_numpy(pred["rotation"]).float()).numpy()
+    for k in [k for k in out if k.startswith("score_")]:
+        out[k][~pred["finite"] | ~np.isfinite(out[k])] = -np.inf
+    return out
+
+
+def rank_candidates(nff, classifier, scene, task_id: str, batch: int = 500,
+                    analytic: str = "touching") -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Scores of the valid candidates of a ``bridge.CandidateScene`` from their NFF-predicted rollouts.
 
     Returns (candidate indices ``[V]`` into ``scene.actions``, {scorer: scores ``[V]``, higher is better},
     the number of predicted rollouts that were not finite).
     """
-    bank = BankBuilder()
-    st = candidate_states(scene, bank, task_id)
-    if len(st["index"]) == 0:
-        return st["index"], {}, 0
-    pred = predict_states(nff, st, bank, FRAMES, batch=batch, allow_nonfinite=True)
-    b = bank.build()
-    scores = {"analytic": goal_score(goal_gap(b, st["obj_id"], st["color"][0], pred["com"], pred["rotation"]))}
-    if classifier is not None:
-        classifier.attach(b)
-        scores["classifier"] = classifier.predict(torch.from_numpy(st["obj_id"]),
-                                                  torch.from_numpy(st["color"].astype(np.int64)),
-                                                  torch.from_numpy(pred["com"]).float(),
-                                                  torch.from_numpy(pred["rotation"]).float()).numpy()
-    for v in scores.values():  # a diverged (non-finite) rollout ranks last
-        v[~pred["finite"] | ~np.isfinite(v)] = -np.inf
-    return st["index"], scores, int((~pred["finite"]).sum())
+    p = predicted_scores(nff, classifier, scene, task_id, batch, analytic)
+    scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
+    return p["index"], scores, int((~p["finite"]).sum())
 
 
 def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
     """Simulates ``actions`` in order until one solves the task or ``MAX_TEST_ATTEMPTS`` valid ones were
     tried; returns the statuses of the valid attempts (invalid ones use no attempt)."""
-    statuses: list[int] = []
-    for lo in range(0, len(actions), SUBMIT_CHUNK):
-        roll = worker.simulate(handle, index, actions[lo:lo + SUBMIT_CHUNK], need_images=False)
-        for s in roll.statuses.tolist():
-            if is_invalid(s):
-                continue
-            statuses.append(int(s))
-            if is_solved(s) or len(statuses) == MAX_TEST_ATTEMPTS:
-                return statuses
-    return statuses
+    def statuses():
+        for lo in range(0, len(actions), SUBMIT_CHUNK):
+            roll = worker.simulate(handle, index, actions[lo:lo + SUBMIT_CHUNK], need_images=False)
+            yield from roll.statuses.tolist()
+
+    return attempts_in_order(statuses())
 
 
 def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: PlanConfig) -> dict:
@@ -107,7 +122,7 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     handle, _, _ = worker.init([task_id])
     scene = worker.candidates(handle, 0, cache[: cfg.candidates])
     t_place = time.perf_counter() - t0
-    idx, scores, nonfinite = rank_candidates(nff, classifier, scene, task_id, cfg.batch)
+    idx, scores, nonfinite = rank_candidates(nff, classifier, scene, task_id, cfg.batch, cfg.analytic)
     t_score = time.perf_counter() - t0 - t_place
     rng = np.random.default_rng([cfg.seed, int(task_id.split(":")[0]), int(task_id.split(":")[1])])
     orders = {"random": idx[rng.permutation(len(idx))]}

@@ -1,0 +1,244 @@
+"""What limits PHYRE planning: every candidate's real outcome beside its NFF-predicted scores.
+
+    .venv/bin/python scripts/phyre_rank_study.py --out runs/phyre_rank_study --nff models/phyre/nff.pt \
+        --classifier models/phyre/classifier.pt --candidates 1000 --tasks-per-template 10 [--shard 0/2]
+    .venv/bin/python scripts/phyre_rank_study.py --out runs/phyre_rank_study --report [--plan runs/phyre_plan_v05c]
+
+The first form scores a fold's test tasks the way ``nff phyre plan`` does (same tasks, candidates and
+rollouts) and also simulates *every* valid candidate in the real simulator, keeping per task (one ``.npz``,
+written atomically, so the run resumes and shards) the candidates' actions, real statuses, the goal
+objects' predicted gap ``[V, T]`` and each scorer's score. The second form computes, offline and exactly
+as the Evaluator counts them, the AUCCESS of any ranking of those candidates: the plan's own rankings
+(checked against a finished ``--plan`` of the same tasks and candidates, to the digit), variants of the
+analytic rule, combinations of the two scorers, and the ceiling — an oracle that puts a solving candidate
+first where the task has one among its candidates.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from nff_vision.domains.phyre import plan
+from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority, goal_score
+from nff_vision.io import atomic_path
+from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+
+
+def collect(args) -> None:
+    from tqdm import tqdm
+
+    from nff_vision.core.checkpoint import fingerprint, load_model
+    from nff_vision.domains.phyre.bridge import PhyreWorker
+    from nff_vision.domains.phyre.dataset import action_cache
+
+    cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
+                          tasks_per_template=args.skip_per_template + args.tasks_per_template)
+    nff, clf = load_model(args.nff), load_model(args.classifier)
+    out = Path(args.out)
+    i, n = (int(x) for x in args.shard.split("/"))
+    meta = {"config": {**vars(cfg), "skip_per_template": args.skip_per_template},
+            "models": {"nff": fingerprint(args.nff), "classifier": fingerprint(args.classifier)}}
+    if (out / "study.json").exists():
+        old = json.loads((out / "study.json").read_text())
+        if old != meta:
+            raise SystemExit(f"{out} holds a study of other models or candidates ({old}); use another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "study.json").write_text(json.dumps(meta, indent=1))
+    with PhyreWorker() as w:
+        tasks = plan.test_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
+        if args.skip_per_template:  # tasks no ranking rule was chosen on: the next ones of each template
+            first = plan.test_tasks(w.get_fold(cfg.setup, cfg.fold),
+                                    dataclasses.replace(cfg, tasks_per_template=args.skip_per_template))
+            tasks = [t for t in tasks if t not in set(first)]
+        cache = action_cache(w)
+        todo = [t for t in tasks[i::n] if not (out / f"{t.replace(':', '-')}.npz").exists()]
+        for task in tqdm(todo, desc=f"study {i}/{n}"):
+            handle, _, _ = w.init([task])
+            scene = w.candidates(handle, 0, cache[: cfg.candidates])
+            p = plan.predicted_scores(nff, clf, scene, task, cfg.batch)
+            acts = scene.actions[p["index"]]
+            status = np.concatenate([w.simulate(handle, 0, acts[lo:lo + 500], need_images=False).statuses
+                                     for lo in range(0, len(acts), 500)]) if len(acts) else np.zeros(0, int)
+            with atomic_path(out / f"{task.replace(':', '-')}.npz") as tmp:
+                with open(tmp, "wb") as f:
+                    np.savez_compressed(f, actions=acts, status=status, **p)
+
+
+def auccess(tasks: list[str], logs: list[list[int]]) -> tuple[float, float, float]:
+    ev = Evaluator(tasks)
+    for k, log in enumerate(logs):
+        for s in log:
+            ev.maybe_log_attempt(k, s)
+    return 100 * ev.get_auccess(), 100 * ev.solved_within(1), 100 * ev.solved_within(MAX_TEST_ATTEMPTS)
+
+
+def rank(score: np.ndarray) -> np.ndarray:
+    """Positions sorted best first, ties in cache order (as ``plan.plan_task``)."""
+    return np.argsort(-score, kind="stable")
+
+
+def percentile(score: np.ndarray) -> np.ndarray:
+    """Each score's rank within its task in [0, 1] (1 = best); -inf stays lowest."""
+    r = np.empty(len(score))
+    r[rank(score)] = np.linspace(1, 0, len(score)) if len(score) > 1 else 1.0
+    return r
+
+
+def neighbour_mean(actions: np.ndarray, score: np.ndarray, k: int) -> np.ndarray:
+    """Each candidate's score averaged with its k nearest candidates in action space (x, y, r)."""
+    s = np.where(np.isfinite(score), score, np.nanmin(np.where(np.isfinite(score), score, np.nan)) - 1)
+    d = ((actions[:, None] - actions[None]) ** 2).sum(-1)
+    nn = np.argsort(d, 1)[:, : k + 1]
+    return s[nn].mean(1)
+
+
+def rankings(d: dict, seed: int, task: str) -> dict[str, np.ndarray]:
+    """Every ranking studied, as orders of the task's valid candidates."""
+    V = len(d["status"])
+    rng = np.random.default_rng([seed, int(task.split(":")[0]), int(task.split(":")[1])])
+    a, c, gap = d["score_analytic"], d["score_classifier"], d["gap"]
+    bad = ~d["finite"]
+    out = {"random": rng.permutation(V), "analytic (as planned)": rank(a), "classifier": rank(c),
+           "oracle": rank(np.array([is_solved(s) for s in d["status"]], float))}
+    for w in (1, 2, 3, 5, 8):
+        s = goal_score(gap, w)
+        s[bad] = -np.inf
+        out[f"analytic, window {w}"] = rank(s)
+    touch = (gap <= TOLERANCE_PX).sum(1).astype(float)
+    clipped = np.minimum(goal_score(gap), 0.0)  # every overlapping candidate alike
+    prio = np.where(bad, -np.inf, goal_priority(gap))
+    reached = (goal_score(gap) >= -TOLERANCE_PX).astype(float)
+    for name, s in {"analytic, margin (the rule before 2026-12-17)": goal_score(gap),
+                    "analytic, touching (goal_priority)": goal_priority(gap),
+                    "analytic, overlap not rewarded, then frames touching": clipped + touch / 100,
+                    "frames touching, then analytic margin": touch + np.clip(clipped, -99, 0) / 100,
+                    "analytic reached, then classifier": reached + c / 2}.items():
+        out[name] = rank(np.where(bad, -np.inf, s))
+    for wt in (0.25, 0.5, 0.75):
+        out[f"rank mix of classifier and touching, classifier weight {wt}"] = rank(
+            wt * percentile(c) + (1 - wt) * percentile(prio))
+    for k in (4, 8, 16):
+        out[f"touching, mean of {k} neighbours"] = rank(neighbour_mean(d["actions"], prio, k))
+        out[f"classifier, mean of {k} neighbours"] = rank(neighbour_mean(d["actions"], c, k))
+    return out
+
+
+MAIN = ("oracle", "random", "analytic, margin (the rule before 2026-12-17)", "analytic, touching (goal_priority)",
+        "classifier")
+
+
+def first_candidates(d: dict, k: int) -> dict:
+    """The study of a task as if only the first ``k`` cache actions had been candidates."""
+    keep = d["index"] < k
+    return {name: (v[keep] if np.ndim(v) and len(v) == len(keep) else v) for name, v in d.items()}
+
+
+def candidates_table(tasks: list[str], data: list[dict], total: int) -> None:
+    """AUCCESS of the main orders when only the first K of the candidates are ranked, K up to all of them."""
+    ks = [k for k in (125, 250, 500, 1000, 2000, 3000, 5000, 10_000) if k < total] + [total]
+    print("\ncandidates K | " + " | ".join(MAIN))
+    for k in ks:
+        logs: dict[str, list[list[int]]] = {name: [] for name in MAIN}
+        for task, d in zip(tasks, data):
+            sub = first_candidates(d, k)
+            orders = rankings(sub, 0, task)
+            for name in MAIN:
+                logs[name].append(attempts_in_order(sub["status"][orders[name]].tolist()))
+        print(f"{k} | " + " | ".join(f"{auccess(tasks, logs[name])[0]:.2f}" for name in MAIN))
+
+
+def roc_auc(solved: np.ndarray, score: np.ndarray) -> float:
+    """Probability that a solving candidate scores above a failing one (ties count half)."""
+    score = np.asarray(score, np.float64)
+    s = np.where(np.isfinite(score), score, -1e300)
+    order = np.argsort(s, kind="stable")
+    ranks = np.empty(len(s))
+    ranks[order] = np.arange(1, len(s) + 1)
+    for v in np.unique(s):  # average ranks over ties
+        tie = s == v
+        ranks[tie] = ranks[tie].mean()
+    n1 = int(solved.sum())
+    n0 = len(s) - n1
+    return float((ranks[solved].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
+
+
+def template_table(tasks: list[str], data: list[dict]) -> None:
+    """Per template: how many tasks have a solving candidate, and how well each scorer separates them."""
+    print("\ntemplate | tasks | with a solving candidate | solving share (median %) | ROC AUC analytic | "
+          "ROC AUC classifier | rank of the first solving candidate, analytic | classifier")
+    for tmpl in sorted({t.split(":")[0] for t in tasks}):
+        rows = [d for t, d in zip(tasks, data) if t.startswith(tmpl)]
+        both = [d for d in rows if 0 < (d["status"] > 0).sum() < len(d["status"])]
+        auc = {k: np.mean([roc_auc(d["status"] > 0, d[f"score_{k}"]) for d in both]) if both else float("nan")
+               for k in ("analytic", "classifier")}
+        first = {k: [int(np.flatnonzero((d["status"] > 0)[rank(d[f"score_{k}"])])[0]) + 1 for d in both]
+                 for k in ("analytic", "classifier")}
+        share = np.median([100 * (d["status"] > 0).mean() for d in both]) if both else 0.0
+        print(f"{tmpl} | {len(rows)} | {len(both)} | {share:.2f} | {auc['analytic']:.2f} | {auc['classifier']:.2f} | "
+              f"{np.median(first['analytic']) if both else float('nan'):.0f} | "
+              f"{np.median(first['classifier']) if both else float('nan'):.0f}")
+
+
+def report(args) -> None:
+    out = Path(args.out)
+    meta = json.loads((out / "study.json").read_text())
+    files = sorted(out.glob("*.npz"))
+    tasks = [f.stem.replace("-", ":") for f in files]
+    logs: dict[str, list[list[int]]] = {}
+    solvable, frac, data = [], [], []
+    for task, f in zip(tasks, files):
+        d = dict(np.load(f))
+        data.append(d)
+        solved = np.array([is_solved(s) for s in d["status"]])
+        solvable.append(bool(solved.any()))
+        frac.append(float(solved.mean()) if len(solved) else 0.0)
+        for name, order in rankings(d, 0, task).items():
+            logs.setdefault(name, []).append(attempts_in_order(d["status"][order].tolist()))
+    print(f"{len(tasks)} tasks ({meta['config']['candidates']} candidates each); {sum(solvable)} have a solving "
+          f"candidate; solving share of valid candidates: mean {np.mean(frac):.4f}, median {np.median(frac):.4f}")
+    res = {}
+    for name, lg in logs.items():
+        res[name] = auccess(tasks, lg)
+        print(f"{name:45s} AUCCESS {res[name][0]:6.2f}  solved@1 {res[name][1]:5.1f}%  solved@100 {res[name][2]:5.1f}%")
+    template_table(tasks, data)
+    candidates_table(tasks, data, meta["config"]["candidates"])
+    if args.plan:
+        merged = plan.merge(args.plan)
+        if merged["tasks"] != len(tasks):
+            raise SystemExit(f"{args.plan} has {merged['tasks']} tasks, the study {len(tasks)}")
+        for name, mine in (("random", "random"), ("analytic", "analytic (as planned)"), ("classifier", "classifier")):
+            print(f"check {name}: plan {merged[name]['auccess']:.2f}, study {res[mine][0]:.2f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"tasks": tasks, "solvable": solvable, "solving_share": frac,
+                                               "auccess": {k: v[0] for k, v in res.items()}}, indent=1))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True)
+    p.add_argument("--report", action="store_true", help="compute the rankings' AUCCESS from the study files")
+    p.add_argument("--plan", help="with --report: a finished plan of the same tasks and candidates, to check against")
+    p.add_argument("--json")
+    p.add_argument("--nff", default="models/phyre/nff.pt")
+    p.add_argument("--classifier", default="models/phyre/classifier.pt")
+    p.add_argument("--setup", default="ball_cross_template")
+    p.add_argument("--fold", type=int, default=1)
+    p.add_argument("--candidates", type=int, default=1000)
+    p.add_argument("--tasks-per-template", type=int, default=10)
+    p.add_argument("--skip-per-template", type=int, default=0,
+                   help="leave out the first S test tasks of each template (e.g. those a rule was chosen on)")
+    p.add_argument("--shard", default="0/1")
+    args = p.parse_args()
+    from nff_vision.runtime import configure
+
+    configure()
+    report(args) if args.report else collect(args)
+
+
+if __name__ == "__main__":
+    main()
