@@ -11,7 +11,9 @@ objects' predicted gap ``[V, T]`` and each scorer's score. The second form compu
 as the Evaluator counts them, the AUCCESS of any ranking of those candidates: the plan's own rankings
 (checked against a finished ``--plan`` of the same tasks and candidates, to the digit), variants of the
 analytic rule, combinations of the two scorers, and the ceiling — an oracle that puts a solving candidate
-first where the task has one among its candidates.
+first where the task has one among its candidates — and the main orders again when only the first K
+candidates are ranked. ``--skip-per-template S`` studies the test tasks after the first S of each
+template (tasks a rule was not chosen on).
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ import numpy as np
 
 from nff_vision.domains.phyre import plan
 from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority, goal_score
-from nff_vision.io import atomic_path
+from nff_vision.io import atomic_path, write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
 
 
@@ -47,8 +49,7 @@ def collect(args) -> None:
         if old != meta:
             raise SystemExit(f"{out} holds a study of other models or candidates ({old}); use another --out")
     else:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "study.json").write_text(json.dumps(meta, indent=1))
+        write_json(out / "study.json", meta)
     with PhyreWorker() as w:
         tasks = plan.test_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
         if args.skip_per_template:  # tasks no ranking rule was chosen on: the next ones of each template
@@ -60,7 +61,7 @@ def collect(args) -> None:
         for task in tqdm(todo, desc=f"study {i}/{n}"):
             handle, _, _ = w.init([task])
             scene = w.candidates(handle, 0, cache[: cfg.candidates])
-            p = plan.predicted_scores(nff, clf, scene, task, cfg.batch)
+            p = plan.predicted_scores(nff, clf, scene, task, cfg.batch, cfg.analytic)
             acts = scene.actions[p["index"]]
             status = np.concatenate([w.simulate(handle, 0, acts[lo:lo + 500], need_images=False).statuses
                                      for lo in range(0, len(acts), 500)]) if len(acts) else np.zeros(0, int)
@@ -192,7 +193,11 @@ def report(args) -> None:
     logs: dict[str, list[list[int]]] = {}
     solvable, frac, data = [], [], []
     for task, f in zip(tasks, files):
-        d = dict(np.load(f))
+        try:
+            d = dict(np.load(f))
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"study file {f} is corrupt ({type(e).__name__}: {e}); delete it and rerun the "
+                             "study to redo that task") from None
         data.append(d)
         solved = np.array([is_solved(s) for s in d["status"]])
         solvable.append(bool(solved.any()))

@@ -94,7 +94,7 @@ def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500,
 
 
 def rank_candidates(nff, classifier, scene, task_id: str, batch: int = 500,
-                    analytic: str = "touching") -> tuple[np.ndarray, dict[str, np.ndarray]]:
+                    analytic: str = "touching") -> tuple[np.ndarray, dict[str, np.ndarray], int]:
     """Scores of the valid candidates of a ``bridge.CandidateScene`` from their NFF-predicted rollouts.
 
     Returns (candidate indices ``[V]`` into ``scene.actions``, {scorer: scores ``[V]``, higher is better},
