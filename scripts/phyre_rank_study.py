@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from nff_vision.domains.phyre import plan
+from nff_vision.domains.phyre.api import roc_auc
 from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority, goal_score
 from nff_vision.io import atomic_path, write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
@@ -98,14 +99,19 @@ def neighbour_mean(actions: np.ndarray, score: np.ndarray, k: int) -> np.ndarray
     return s[nn].mean(1)
 
 
-def rankings(d: dict, seed: int, task: str) -> dict[str, np.ndarray]:
-    """Every ranking studied, as orders of the task's valid candidates."""
+def rankings(d: dict, seed: int, task: str, variants: bool = True) -> dict[str, np.ndarray]:
+    """Every ranking studied (only the ``MAIN`` ones without ``variants``), as orders of the task's valid
+    candidates."""
     V = len(d["status"])
     rng = np.random.default_rng([seed, int(task.split(":")[0]), int(task.split(":")[1])])
     a, c, gap = d["score_analytic"], d["score_classifier"], d["gap"]
     bad = ~d["finite"]
     out = {"random": rng.permutation(V), "analytic (as planned)": rank(a), "classifier": rank(c),
-           "oracle": rank(np.array([is_solved(s) for s in d["status"]], float))}
+           "oracle": rank(np.array([is_solved(s) for s in d["status"]], float)),
+           "analytic, margin (the rule before 2026-12-17)": rank(np.where(bad, -np.inf, goal_score(gap))),
+           "analytic, touching (goal_priority)": rank(np.where(bad, -np.inf, goal_priority(gap)))}
+    if not variants:
+        return out
     for w in (1, 2, 3, 5, 8):
         s = goal_score(gap, w)
         s[bad] = -np.inf
@@ -114,9 +120,7 @@ def rankings(d: dict, seed: int, task: str) -> dict[str, np.ndarray]:
     clipped = np.minimum(goal_score(gap), 0.0)  # every overlapping candidate alike
     prio = np.where(bad, -np.inf, goal_priority(gap))
     reached = (goal_score(gap) >= -TOLERANCE_PX).astype(float)
-    for name, s in {"analytic, margin (the rule before 2026-12-17)": goal_score(gap),
-                    "analytic, touching (goal_priority)": goal_priority(gap),
-                    "analytic, overlap not rewarded, then frames touching": clipped + touch / 100,
+    for name, s in {"analytic, overlap not rewarded, then frames touching": clipped + touch / 100,
                     "frames touching, then analytic margin": touch + np.clip(clipped, -99, 0) / 100,
                     "analytic reached, then classifier": reached + c / 2}.items():
         out[name] = rank(np.where(bad, -np.inf, s))
@@ -147,25 +151,10 @@ def candidates_table(tasks: list[str], data: list[dict], total: int) -> None:
         logs: dict[str, list[list[int]]] = {name: [] for name in MAIN}
         for task, d in zip(tasks, data):
             sub = first_candidates(d, k)
-            orders = rankings(sub, 0, task)
+            orders = rankings(sub, 0, task, variants=False)
             for name in MAIN:
                 logs[name].append(attempts_in_order(sub["status"][orders[name]].tolist()))
         print(f"{k} | " + " | ".join(f"{auccess(tasks, logs[name])[0]:.2f}" for name in MAIN))
-
-
-def roc_auc(solved: np.ndarray, score: np.ndarray) -> float:
-    """Probability that a solving candidate scores above a failing one (ties count half)."""
-    score = np.asarray(score, np.float64)
-    s = np.where(np.isfinite(score), score, -1e300)
-    order = np.argsort(s, kind="stable")
-    ranks = np.empty(len(s))
-    ranks[order] = np.arange(1, len(s) + 1)
-    for v in np.unique(s):  # average ranks over ties
-        tie = s == v
-        ranks[tie] = ranks[tie].mean()
-    n1 = int(solved.sum())
-    n0 = len(s) - n1
-    return float((ranks[solved].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
 
 
 def template_table(tasks: list[str], data: list[dict]) -> None:
@@ -175,7 +164,7 @@ def template_table(tasks: list[str], data: list[dict]) -> None:
     for tmpl in sorted({t.split(":")[0] for t in tasks}):
         rows = [d for t, d in zip(tasks, data) if t.startswith(tmpl)]
         both = [d for d in rows if 0 < (d["status"] > 0).sum() < len(d["status"])]
-        auc = {k: np.mean([roc_auc(d["status"] > 0, d[f"score_{k}"]) for d in both]) if both else float("nan")
+        auc = {k: np.mean([roc_auc(d[f"score_{k}"], d["status"] > 0) for d in both]) if both else float("nan")
                for k in ("analytic", "classifier")}
         first = {k: [int(np.flatnonzero((d["status"] > 0)[rank(d[f"score_{k}"])])[0]) + 1 for d in both]
                  for k in ("analytic", "classifier")}

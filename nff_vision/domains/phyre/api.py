@@ -316,17 +316,25 @@ def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) 
     return final
 
 
+def roc_auc(score: np.ndarray, y: np.ndarray) -> float:
+    """ROC AUC of ``score`` for labels ``y`` (bool): the chance that a positive scores above a negative, ties
+    counting half (-inf allowed); nan without both labels."""
+    score, y = np.asarray(score, np.float64), np.asarray(y, bool)
+    order = np.argsort(score, kind="stable")
+    ranks = np.empty(len(score))
+    ranks[order] = np.arange(1, len(score) + 1)
+    for v in np.unique(score):  # average ranks over ties
+        ranks[score == v] = ranks[score == v].mean()
+    n1, n0 = int(y.sum()), int((~y).sum())
+    return float((ranks[y].sum() - n1 * (n1 + 1) / 2) / (n1 * n0)) if n1 and n0 else float("nan")
+
+
 def binary_metrics(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, float]:
     """Accuracy (threshold 0.5), ROC AUC, Brier score and expected calibration error (``bins`` equal-width
     bins) of probabilities ``p`` for labels ``y`` (bool)."""
     p, y = np.asarray(p, np.float64), np.asarray(y, bool)
-    order = np.argsort(p, kind="stable")
-    ranks = np.empty(len(p))
-    ranks[order] = np.arange(1, len(p) + 1)
-    for v in np.unique(p):  # average ranks over ties
-        ranks[p == v] = ranks[p == v].mean()
-    n1, n0 = int(y.sum()), int((~y).sum())
-    auc = (ranks[y].sum() - n1 * (n1 + 1) / 2) / (n1 * n0) if n1 and n0 else float("nan")
+    n1 = int(y.sum())
+    auc = roc_auc(p, y)
     which = np.minimum((p * bins).astype(int), bins - 1)
     ece = sum(abs(p[which == b].mean() - y[which == b].mean()) * (which == b).mean()
               for b in range(bins) if (which == b).any())
