@@ -205,7 +205,9 @@ def report(args) -> None:
         merged = plan.merge(args.plan)
         if merged["tasks"] != len(tasks):
             raise SystemExit(f"{args.plan} has {merged['tasks']} tasks, the study {len(tasks)}")
-        for name, mine in (("random", "random"), ("analytic", "analytic (as planned)"), ("classifier", "classifier")):
+        order = {"margin": "analytic, margin (the rule before 2026-12-17)",
+                 "touching": "analytic, touching (goal_priority)"}[merged["config"].get("analytic", "margin")]
+        for name, mine in (("random", "random"), ("analytic", order), ("classifier", "classifier")):
             print(f"check {name}: plan {merged[name]['auccess']:.2f}, study {res[mine][0]:.2f}")
     if args.json:
         Path(args.json).write_text(json.dumps({"tasks": tasks, "solvable": solvable, "solving_share": frac,
