@@ -54,9 +54,9 @@ def collect(args) -> None:
     with PhyreWorker() as w:
         tasks = plan.test_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
         if args.skip_per_template:  # tasks no ranking rule was chosen on: the next ones of each template
-            first = plan.test_tasks(w.get_fold(cfg.setup, cfg.fold),
-                                    dataclasses.replace(cfg, tasks_per_template=args.skip_per_template))
-            tasks = [t for t in tasks if t not in set(first)]
+            first = set(plan.test_tasks(w.get_fold(cfg.setup, cfg.fold),
+                                        dataclasses.replace(cfg, tasks_per_template=args.skip_per_template)))
+            tasks = [t for t in tasks if t not in first]
         cache = action_cache(w)
         todo = [t for t in tasks[i::n] if not (out / f"{t.replace(':', '-')}.npz").exists()]
         for task in tqdm(todo, desc=f"study {i}/{n}"):
@@ -79,15 +79,10 @@ def auccess(tasks: list[str], logs: list[list[int]]) -> tuple[float, float, floa
     return 100 * ev.get_auccess(), 100 * ev.solved_within(1), 100 * ev.solved_within(MAX_TEST_ATTEMPTS)
 
 
-def rank(score: np.ndarray) -> np.ndarray:
-    """Positions sorted best first, ties in cache order (as ``plan.plan_task``)."""
-    return np.argsort(-score, kind="stable")
-
-
 def percentile(score: np.ndarray) -> np.ndarray:
     """Each score's rank within its task in [0, 1] (1 = best); -inf stays lowest."""
     r = np.empty(len(score))
-    r[rank(score)] = np.linspace(1, 0, len(score)) if len(score) > 1 else 1.0
+    r[plan.best_first(score)] = np.linspace(1, 0, len(score)) if len(score) > 1 else 1.0
     return r
 
 
@@ -102,34 +97,33 @@ def neighbour_mean(actions: np.ndarray, score: np.ndarray, k: int) -> np.ndarray
 def rankings(d: dict, seed: int, task: str, variants: bool = True) -> dict[str, np.ndarray]:
     """Every ranking studied (only the ``MAIN`` ones without ``variants``), as orders of the task's valid
     candidates."""
-    V = len(d["status"])
-    rng = np.random.default_rng([seed, int(task.split(":")[0]), int(task.split(":")[1])])
     a, c, gap = d["score_analytic"], d["score_classifier"], d["gap"]
     bad = ~d["finite"]
-    out = {"random": rng.permutation(V), "analytic (as planned)": rank(a), "classifier": rank(c),
-           "oracle": rank(np.array([is_solved(s) for s in d["status"]], float)),
-           "analytic, margin (the rule before 2026-12-17)": rank(np.where(bad, -np.inf, goal_score(gap))),
-           "analytic, touching (goal_priority)": rank(np.where(bad, -np.inf, goal_priority(gap)))}
+    margin, prio = goal_score(gap), np.where(bad, -np.inf, goal_priority(gap))
+    out = {"random": plan.random_order(seed, task, len(d["status"])), "analytic (as planned)": plan.best_first(a),
+           "classifier": plan.best_first(c),
+           "oracle": plan.best_first(np.array([is_solved(s) for s in d["status"]], float)),
+           "analytic, margin (the rule before 2026-12-17)": plan.best_first(np.where(bad, -np.inf, margin)),
+           "analytic, touching (goal_priority)": plan.best_first(prio)}
     if not variants:
         return out
     for w in (1, 2, 3, 5, 8):
         s = goal_score(gap, w)
         s[bad] = -np.inf
-        out[f"analytic, window {w}"] = rank(s)
+        out[f"analytic, window {w}"] = plan.best_first(s)
     touch = (gap <= TOLERANCE_PX).sum(1).astype(float)
-    clipped = np.minimum(goal_score(gap), 0.0)  # every overlapping candidate alike
-    prio = np.where(bad, -np.inf, goal_priority(gap))
-    reached = (goal_score(gap) >= -TOLERANCE_PX).astype(float)
+    clipped = np.minimum(margin, 0.0)  # every overlapping candidate alike
+    reached = (margin >= -TOLERANCE_PX).astype(float)
     for name, s in {"analytic, overlap not rewarded, then frames touching": clipped + touch / 100,
                     "frames touching, then analytic margin": touch + np.clip(clipped, -99, 0) / 100,
                     "analytic reached, then classifier": reached + c / 2}.items():
-        out[name] = rank(np.where(bad, -np.inf, s))
+        out[name] = plan.best_first(np.where(bad, -np.inf, s))
     for wt in (0.25, 0.5, 0.75):
-        out[f"rank mix of classifier and touching, classifier weight {wt}"] = rank(
+        out[f"rank mix of classifier and touching, classifier weight {wt}"] = plan.best_first(
             wt * percentile(c) + (1 - wt) * percentile(prio))
     for k in (4, 8, 16):
-        out[f"touching, mean of {k} neighbours"] = rank(neighbour_mean(d["actions"], prio, k))
-        out[f"classifier, mean of {k} neighbours"] = rank(neighbour_mean(d["actions"], c, k))
+        out[f"touching, mean of {k} neighbours"] = plan.best_first(neighbour_mean(d["actions"], prio, k))
+        out[f"classifier, mean of {k} neighbours"] = plan.best_first(neighbour_mean(d["actions"], c, k))
     return out
 
 
@@ -166,7 +160,7 @@ def template_table(tasks: list[str], data: list[dict]) -> None:
         both = [d for d in rows if 0 < (d["status"] > 0).sum() < len(d["status"])]
         auc = {k: np.mean([roc_auc(d[f"score_{k}"], d["status"] > 0) for d in both]) if both else float("nan")
                for k in ("analytic", "classifier")}
-        first = {k: [int(np.flatnonzero((d["status"] > 0)[rank(d[f"score_{k}"])])[0]) + 1 for d in both]
+        first = {k: [int(np.flatnonzero((d["status"] > 0)[plan.best_first(d[f"score_{k}"])])[0]) + 1 for d in both]
                  for k in ("analytic", "classifier")}
         share = np.median([100 * (d["status"] > 0).mean() for d in both]) if both else 0.0
         print(f"{tmpl} | {len(rows)} | {len(both)} | {share:.2f} | {auc['analytic']:.2f} | {auc['classifier']:.2f} | "

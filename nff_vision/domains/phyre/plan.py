@@ -105,6 +105,17 @@ def rank_candidates(nff, classifier, scene, task_id: str, batch: int = 500,
     return p["index"], scores, int((~p["finite"]).sum())
 
 
+def best_first(score: np.ndarray) -> np.ndarray:
+    """Positions of ``score`` ``[V]`` from highest to lowest; ties keep cache order."""
+    return np.argsort(-np.asarray(score), kind="stable")
+
+
+def random_order(seed: int, task_id: str, n: int) -> np.ndarray:
+    """The random baseline's order of a task's ``n`` valid candidates (seeded by the plan seed and task)."""
+    template, task = task_id.split(":")
+    return np.random.default_rng([seed, int(template), int(task)]).permutation(n)
+
+
 def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
     """Simulates ``actions`` in order until one solves the task or ``MAX_TEST_ATTEMPTS`` valid ones were
     tried; returns the statuses of the valid attempts (invalid ones use no attempt)."""
@@ -124,10 +135,9 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     t_place = time.perf_counter() - t0
     idx, scores, nonfinite = rank_candidates(nff, classifier, scene, task_id, cfg.batch, cfg.analytic)
     t_score = time.perf_counter() - t0 - t_place
-    rng = np.random.default_rng([cfg.seed, int(task_id.split(":")[0]), int(task_id.split(":")[1])])
-    orders = {"random": idx[rng.permutation(len(idx))]}
+    orders = {"random": idx[random_order(cfg.seed, task_id, len(idx))]}
     for name, s in scores.items():
-        orders[name] = idx[np.argsort(-s, kind="stable")]  # ties keep cache order
+        orders[name] = idx[best_first(s)]
     attempts = {name: submit(worker, handle, 0, scene.actions[o]) for name, o in orders.items()}
     return {"task": task_id, "candidates": int(len(scene.actions)), "valid": int(len(idx)), "attempts": attempts,
             "nonfinite_rollouts": nonfinite,
