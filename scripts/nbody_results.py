@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.domains.nbody import api
 from nff_vision.domains.nbody.plots import plot_field
 from nff_vision.io import atomic_path, write_json
@@ -44,6 +45,16 @@ def output_name(mc: dict) -> str:
     return "divided by the explicit mass"
 
 
+def structure(mc: dict) -> str:
+    """The non-default model settings not in the paper: trunk features and source-mass scaling."""
+    parts = []
+    if mc.get("pair_features", "relative") != "relative":
+        parts.append(f"{mc['pair_features']} pair features")
+    if mc.get("source_scaled"):
+        parts.append("branch scaled by the source mass")
+    return "".join(f", {p}" for p in parts)
+
+
 def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str, official: dict | None = None) -> str:
     ck = read_checkpoint(ckpt_path)
     meta, tc = ck.get("meta", {}), ck.get("train_config", {})
@@ -54,7 +65,8 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str, offici
     lines = [
         f"Produced {today} on {machine} by `{cmd}`",
         f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
-        f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}, "
+        f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}"
+        f"{structure(ck['model_config'])}, "
         f"{integ['method']} step {integ['step_size']}, {epochs} epochs "
         f"of batch {tc.get('batch_size')}, {tc.get('segment')}-frame segments (stride {tc.get('segment_stride', 1)}), "
         f"augmentation {tc.get('augment') or 'none'}, {loss_name(tc)}, "
@@ -77,9 +89,10 @@ def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str, offici
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for method, res in plans.items():
         w, c = res["within"], res["cross"]
-        pw = f"{PAPER_PLAN['within']:.3f}" if method == "backward" else "—"
-        pc = f"{PAPER_PLAN['cross']:.3f}" if method == "backward" else "—"
-        ps = f"{PAPER_PLAN_S['within']:.2f}" if method == "backward" else "—"
+        backward = method.startswith("backward")  # the paper's planner, at any integrator
+        pw = f"{PAPER_PLAN['within']:.3f}" if backward else "—"
+        pc = f"{PAPER_PLAN['cross']:.3f}" if backward else "—"
+        ps = f"{PAPER_PLAN_S['within']:.2f}" if backward else "—"
         lines.append(f"| NFF {method} | {w['n']} / {c['n']} | {fmt(w, 'mse')} | {pw} | {w['wall_s']:.2f} | {ps} | "
                      f"{fmt(c, 'mse')} | {pc} | {c['wall_s']:.2f} |")
     if official:
@@ -108,7 +121,7 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
     return f"""# Model card: N-body Neural Force Field (`models/nbody/nff.pt`)
 
 - **What it is**: `nbody_nff` — pairwise DeepONet force (branch: source mass; trunk: receiver mass and
-  relative position; hidden {mc['hidden']}, {mc['layers']} layers each) {output_name(mc)},
+  relative position{structure(mc)}; hidden {mc['hidden']}, {mc['layers']} layers each) {output_name(mc)},
   integrated with {mc['integrator']['method']} at step {mc['integrator']['step_size']} (frames are 0.1 apart).
 - **Data**: the paper's N-body training split, generated here with REBOUND (ias15, G = 1):
   {meta.get('n_train', '?')} trajectories of 50 frames (50 each of 2-/3-body planetary/cometary), cut into
@@ -124,13 +137,22 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
 | --- | --- | --- | --- |
 {rows}
 
-- Backward planning MSE (200 scenarios): within {fmt(plans['backward']['within'], 'mse')},
-  cross {fmt(plans['backward']['cross'], 'mse')}.
+- Backward planning MSE (200 scenarios): {plan_lines(plans)}.
 - **Against the paper's NFF** (Table 1): {versus(ev)}.
 - **Limits**: trained on radii 1–3 and 1–2 orbiting bodies; close encounters between orbiting bodies are
   chaotic and dominate the mean errors on 150-frame rollouts (the true force integrated by a fixed-step
   solver has the same problem); see docs/RESULTS.md ("Reading the N-body numbers").
 """
+
+
+def plan_lines(plans: dict) -> str:
+    """Every backward planner's within and cross MSE, for the card."""
+    parts = []
+    for method, res in plans.items():
+        if method.startswith("backward"):
+            how = method.partition(", ")[2] or "the checkpoint's integrator"
+            parts.append(f"{how}: within {fmt(res['within'], 'mse')}, cross {fmt(res['cross'], 'mse')}")
+    return "; ".join(parts)
 
 
 def versus(ev: dict) -> str:
@@ -151,6 +173,8 @@ def main() -> None:
     ap.add_argument("--data", default="data/nbody")
     ap.add_argument("--gradient", action="store_true", help="also run the gradient-optimisation planner")
     ap.add_argument("--gradient-cross-n", type=int, default=40, help="cross scenarios for the gradient planner")
+    ap.add_argument("--adaptive-plan", type=float, default=0.0, metavar="TOL",
+                    help="also plan backward with dopri5 at this tolerance (0 = not)")
     ap.add_argument("--out", default="out/results/nbody")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
     ap.add_argument("--card", default=None, help="also write this model card (e.g. models/nbody/README.md)")
@@ -162,6 +186,9 @@ def main() -> None:
     ev = api.evaluate(a.ckpt, a.data)
     write_json(out / "evaluate.json", ev)
     plans = {"backward": api.plan(a.ckpt, a.data, method="backward")}
+    if a.adaptive_plan:
+        plans[f"backward, dopri5 {a.adaptive_plan:g}"] = api.plan(
+            a.ckpt, a.data, integrator=IntegratorConfig(method="adaptive", tol=a.adaptive_plan))
     if a.gradient:  # Adam on the initial state, 100 iterations: far costlier, so cross uses fewer scenarios
         plans["gradient"] = {**api.plan(a.ckpt, a.data, method="gradient", splits=("within",)),
                              **api.plan(a.ckpt, a.data, method="gradient", n=a.gradient_cross_n, splits=("cross",))}
@@ -171,7 +198,8 @@ def main() -> None:
     write_json(out / "field.json", field)
     plot_field(field, out / "field.png")
     cmd = f"python scripts/nbody_results.py --ckpt {a.ckpt} --data {a.data}" + (
-        f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "")
+        f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "") + (
+        f" --adaptive-plan {a.adaptive_plan:g}" if a.adaptive_plan else "")
     block = render(Path(a.ckpt), ev, plans, field, cmd, official)
     print(block)
     replace_section(a.results, "nbody", block)

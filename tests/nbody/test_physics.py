@@ -49,6 +49,39 @@ def test_distance_pair_features_are_the_separation_and_its_direction():
     assert model.force.field.trunk[0].in_features == 8  # receiver mass + 7
 
 
+def test_inverse_pair_features_add_the_inverse_distance_and_the_inverse_square_direction():
+    from nff_vision.core.registry import create_model
+    from nff_vision.domains.nbody.model import INVERSE_MIN_R, pair_features
+
+    rel = torch.tensor([[3.0, 0.0, 4.0], [0.0, -0.5, 0.0], [0.0, 0.0, 0.0]])
+    f = pair_features(rel, "inverse")
+    torch.testing.assert_close(f[:2, :7], pair_features(rel[:2], "distance"))
+    torch.testing.assert_close(f[:2, 7], torch.tensor([0.2, 2.0]))
+    # (x_q - x_s) / r^3: Newton's pull per unit G m_s, pointing from the source to the receiver
+    torch.testing.assert_close(f[:2, 8:], torch.tensor([[3 / 125, 0.0, 4 / 125], [0.0, -4.0, 0.0]]))
+    assert torch.isfinite(f).all() and f[2, 7] == 1 / INVERSE_MIN_R  # coincident bodies stay finite
+    model = create_model("nbody_nff", {"hidden": 16, "pair_features": "inverse"})
+    assert model.force.field.trunk[0].in_features == 12  # receiver mass + 11
+
+
+def test_source_scaled_field_feels_no_massless_source():
+    from nff_vision.core.registry import create_model
+
+    torch.manual_seed(0)
+    model = create_model("nbody_nff", {"hidden": 16, "source_scaled": True, "output": "field"})
+    q = torch.randn(2, 3, 3)
+    ctx = {"mass": torch.tensor([[5.0, 0.1, 0.0]] * 2), "movable": torch.ones(2, 3)}
+    alone = {"mass": ctx["mass"][:, :2], "movable": ctx["movable"][:, :2]}
+    with torch.no_grad():
+        f = model.force(q, torch.zeros_like(q), ctx)
+        f2 = model.force(q[:, :2], torch.zeros_like(q[:, :2]), alone)
+        prepared = model.force(q, torch.zeros_like(q), model.force.prepare(ctx))
+    torch.testing.assert_close(f[:, :2], f2)  # the third body has no mass: it pulls nothing
+    torch.testing.assert_close(prepared, f)  # the branch computed once per rollout gives the same force
+    with pytest.raises(ValueError, match="source_scaled"):
+        create_model("nbody_nff", {"operator": "mlp", "source_scaled": True})
+
+
 def test_branch_computed_once_per_rollout_changes_no_force_or_gradient(nbody_data):
     from nff_vision.core.registry import create_model
 
@@ -117,3 +150,29 @@ def test_field_output_is_force_per_unit_receiver_mass():
         create_model("nbody_nff", {"output": "acceleration"})
     with pytest.raises(ValueError, match="newton3 needs output='force'"):
         create_model("nbody_nff", {"output": "field", "newton3": True})
+
+
+def test_mixed_force_splits_the_pairs_between_two_laws():
+    from nff_vision.core.registry import create_model
+    from nff_vision.domains.nbody.model import MixedForce, central_pairs, interaction_mask
+
+    torch.manual_seed(0)
+    learned = create_model("nbody_nff", {"hidden": 16}).force
+    q = torch.randn(2, 4, 3)
+    qd = torch.zeros_like(q)
+    ctx = {"mass": torch.tensor([[0.05, 5.0, 0.1, 0.15], [4.0, 0.1, 0.07, 0.0]]),
+           "movable": torch.tensor([[1.0, 1, 1, 1], [1, 1, 1, 0]])}  # scene 2: one padded slot
+    newton = NewtonForce()
+    torch.testing.assert_close(MixedForce(newton, newton, central_pairs)(q, qd, ctx), newton(q, qd, ctx))
+    everything = lambda c: torch.ones(2, 4, 4, dtype=torch.bool)  # noqa: E731
+    torch.testing.assert_close(MixedForce(learned, newton, everything)(q, qd, ctx), learned(q, qd, ctx))
+    # the learned law summed over the central pairs and over the others is the whole law (its bias b once)
+    central = central_pairs(ctx)
+    assert central[0, 1, 3] and central[0, 3, 1] and not central[0, 2, 3] and central[1, 0, 2]
+    real = interaction_mask(ctx["movable"] > 0)
+    prepared = MixedForce(learned, newton, everything).prepare(ctx)
+    split = (learned(q, qd, {**prepared, "pairs": central & real})
+             + learned(q, qd, {**prepared, "pairs": ~central & real}) - learned.field.out.bias)
+    torch.testing.assert_close(split, learned(q, qd, prepared))
+    with pytest.raises(ValueError, match="must not need prepare"):
+        MixedForce(newton, learned, central_pairs)
