@@ -16,6 +16,7 @@ import datetime
 from tqdm import tqdm
 
 from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.domains.nbody.model import not_in_paper
 from nff_vision.io import write_json
 from nff_vision.report import ablation_command, ablation_parser, machine, named_runs, publish
 from nff_vision.runtime import configure
@@ -28,10 +29,8 @@ def recipe(ck: dict) -> str:
     """What the run was trained as: integrator, what the network outputs, segment length and loss."""
     mc, tc = ck["model_config"], ck.get("train_config", {})
     loss = f"robust {tc['robust_scale']:g}" if tc.get("robust_scale") else "MSE"
-    features = mc.get("pair_features", "relative")
-    return (f"{mc['integrator']['method']} {mc['integrator']['step_size']:g}, {mc.get('output', 'force')}, "
-            f"{tc.get('segment')}-frame {loss}" + (f", {features} pair features" if features != "relative" else "")
-            + (", branch x source mass" if mc.get("source_scaled") else ""))
+    return ", ".join([f"{mc['integrator']['method']} {mc['integrator']['step_size']:g}", mc.get("output", "force"),
+                      f"{tc.get('segment')}-frame {loss}", *not_in_paper(mc)])
 
 
 def row(name: str, ckpt: str, ev: dict, plans: dict, adaptive: dict | None = None) -> str:

@@ -17,6 +17,7 @@ import torch
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.domains.nbody import api
+from nff_vision.domains.nbody.model import not_in_paper
 from nff_vision.domains.nbody.plots import plot_field
 from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cpu_name, peak_rss_gib, replace_section
@@ -46,13 +47,7 @@ def output_name(mc: dict) -> str:
 
 
 def structure(mc: dict) -> str:
-    """The non-default model settings not in the paper: trunk features and source-mass scaling."""
-    parts = []
-    if mc.get("pair_features", "relative") != "relative":
-        parts.append(f"{mc['pair_features']} pair features")
-    if mc.get("source_scaled"):
-        parts.append("branch scaled by the source mass")
-    return "".join(f", {p}" for p in parts)
+    return "".join(f", {p}" for p in not_in_paper(mc))
 
 
 def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str, official: dict | None = None) -> str:

@@ -1,4 +1,6 @@
 """The pipeline against known physics: the exact 1/r^2 law, integrated by our solvers, reproduces REBOUND."""
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -62,6 +64,11 @@ def test_inverse_pair_features_add_the_inverse_distance_and_the_inverse_square_d
     assert torch.isfinite(f).all() and f[2, 7] == 1 / INVERSE_MIN_R  # coincident bodies stay finite
     model = create_model("nbody_nff", {"hidden": 16, "pair_features": "inverse"})
     assert model.force.field.trunk[0].in_features == 12  # receiver mass + 11
+    from nff_vision.domains.nbody.model import NBodyNFFConfig, not_in_paper  # how cards and tables name it
+
+    assert not_in_paper(dataclasses.asdict(NBodyNFFConfig())) == []
+    assert not_in_paper({"pair_features": "inverse", "source_scaled": True}) == [
+        "inverse pair features", "branch scaled by the source mass"]
 
 
 def test_source_scaled_field_feels_no_massless_source():

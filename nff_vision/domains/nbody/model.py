@@ -59,6 +59,17 @@ class NBodyNFFConfig:
     integrator: IntegratorConfig = dataclasses.field(default_factory=IntegratorConfig)
 
 
+def not_in_paper(mc: dict) -> list[str]:
+    """The structural settings of a saved ``NBodyNFFConfig`` dict that depart from the paper's, in words (for
+    model cards and ablation tables): trunk features and source-mass scaling."""
+    parts = []
+    if mc.get("pair_features", "relative") != "relative":
+        parts.append(f"{mc['pair_features']} pair features")
+    if mc.get("source_scaled"):
+        parts.append("branch scaled by the source mass")
+    return parts
+
+
 PAIR_FEATURES = {"relative": 3, "distance": 7, "inverse": 11}  # features per pair, besides the receiver's mass
 INVERSE_MIN_R = 0.01  # below this separation the "inverse" features stop growing (bodies are points here)
 
