@@ -39,6 +39,7 @@ from nff_vision.runtime import configure
 
 TARGET = 50  # the state planning starts from, as in `nff nbody plan`
 ADAPTIVE = IntegratorConfig(method="adaptive", tol=1e-6)
+PROBE_SOURCES = {"orbiting": 0.1, "central": 6.0}  # source masses of the short-range probe (test mass 0.1)
 
 
 def orbiting_pairs(ctx: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -126,8 +127,8 @@ def measure(ckpt: str, data: str, near: float, done: dict | None = None, json_pa
         if json_path:
             write_json(json_path, out)  # a long row is not lost to a later one's failure
     r = torch.tensor([0.2, 0.4, 0.6, 0.9, 1.0, 1.1])
-    out["probe"] = {"orbiting": ratio(newton_field(ckpt, central=0.1, test_mass=0.1, distances=r)),
-                    "central": ratio(newton_field(ckpt, central=6.0, test_mass=0.1, distances=r))}
+    out["probe"] = {name: ratio(newton_field(ckpt, central=mass, test_mass=0.1, distances=r))
+                    for name, mass in PROBE_SOURCES.items()}
     return out
 
 
@@ -156,7 +157,7 @@ def render(res: dict, cmd: str, near: float) -> list[str]:
               "Learned pull over Newton's (radial, test mass 0.1 on the +x axis):", "",
               "| source, distance | " + " | ".join(res["probe"]["orbiting"]) + " |",
               "| --- |" + " --- |" * len(res["probe"]["orbiting"])]
-    for name, mass in (("orbiting", 0.1), ("central", 6.0)):
+    for name, mass in PROBE_SOURCES.items():
         lines.append(f"| {name} body of mass {mass:g} | " + " | ".join(f"{v:.3f}" for v in res["probe"][name].values()) + " |")
     return lines
 
