@@ -5,7 +5,7 @@
 Recovers every scenario's initial state from its true state after 50 steps, as ``nff nbody plan`` does,
 with force laws that mix the checkpoint's learned pairs with Newton's exact law (``MixedForce``):
 
-- the learned field with the checkpoint's own integrator (what ``nff nbody plan`` reports), then adaptive;
+- the learned field with the integrator it trained with, then adaptive;
 - the learned central pull with Newton's law between the orbiting bodies, and the other way round;
 - Newton's law for every pair (float64: the floor of the metric itself).
 
@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from nff_vision.core.checkpoint import load_model
+from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.core.data import Trajectories
 from nff_vision.core.dynamics import LearnedSimulator
 from nff_vision.core.integrate import IntegratorConfig
@@ -48,10 +48,10 @@ def orbiting_pairs(ctx: dict[str, torch.Tensor]) -> torch.Tensor:
 
 def laws(ckpt: str) -> list[tuple[str, LearnedSimulator, torch.dtype]]:
     """``(label, simulator, dtype)`` of every row: learned, mixed and exact laws (float64 = exact)."""
-    learned = load_model(ckpt).requires_grad_(False)
+    step = IntegratorConfig(**read_checkpoint(ckpt)["model_config"]["integrator"])  # not its test-time one
+    learned = load_model(ckpt, integrator=step).requires_grad_(False)
     field = learned.force
     sim = lambda force, dtype=torch.float32: (LearnedSimulator(force, 3, ADAPTIVE, "explicit"), dtype)  # noqa: E731
-    step = learned.integrator
     return [(f"learned, {step.method} {step.step_size:g} (as trained)", learned, torch.float32),
             ("learned, adaptive", *sim(field)),
             ("learned central pull, Newton between orbiting bodies", *sim(MixedForce(field, NewtonForce(), central_pairs))),
@@ -171,14 +171,16 @@ def main() -> None:
     ap.add_argument("--json", default="out/results/nbody/plan_floor.json")
     ap.add_argument("--results", default="docs/RESULTS.md", help="\"\" = print only")
     ap.add_argument("--reuse", action="store_true", help="keep the rows already in --json (same --ckpt)")
+    ap.add_argument("--section", default="nbody-floor", help="the docs/RESULTS.md markers to write between")
     a = ap.parse_args()
     done = json.loads(Path(a.json).read_text()) if a.reuse and Path(a.json).exists() else None
     if done and done.get("ckpt") != a.ckpt:
         raise SystemExit(f"{a.json} measured {done.get('ckpt')}, not {a.ckpt}: drop --reuse")
     res = measure(a.ckpt, a.data, a.near, done, a.json)
     write_json(a.json, res)
-    cmd = f"python scripts/nbody_plan_floor.py --ckpt {a.ckpt}" + (f" --near {a.near:g}" if a.near != 0.4 else "")
-    publish(a.results, "nbody-floor", render(res, cmd, a.near))
+    cmd = f"python scripts/nbody_plan_floor.py --ckpt {a.ckpt}" + (f" --near {a.near:g}" if a.near != 0.4 else "") + (
+        f" --json {a.json} --section {a.section}" if a.section != "nbody-floor" else "")
+    publish(a.results, a.section, render(res, cmd, a.near))
 
 
 if __name__ == "__main__":

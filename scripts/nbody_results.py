@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 from pathlib import Path
 
 import torch
@@ -46,6 +47,15 @@ def output_name(mc: dict) -> str:
     return "divided by the explicit mass"
 
 
+def integration(ck: dict) -> str:
+    """``verlet step 0.1``, or, for a checkpoint with a test-time integrator (``nff checkpoint integrator``),
+    ``trained with verlet step 0.1, evaluated and planned with verlet step 0.01``."""
+    name = lambda i: f"{i['method']} tol {i['tol']:g}" if i["method"] == "adaptive" else f"{i['method']} step {i['step_size']:g}"  # noqa: E731
+    trained = name(ck["model_config"]["integrator"])
+    test = ck.get("test_integrator")
+    return trained if test is None else f"trained with {trained}, evaluated and planned with {name(test)}"
+
+
 def structure(mc: dict) -> str:
     return "".join(f", {p}" for p in not_in_paper(mc))
 
@@ -53,16 +63,16 @@ def structure(mc: dict) -> str:
 def render(ckpt_path: Path, ev: dict, plans: dict, field: dict, cmd: str, official: dict | None = None) -> str:
     ck = read_checkpoint(ckpt_path)
     meta, tc = ck.get("meta", {}), ck.get("train_config", {})
-    integ = ck["model_config"]["integrator"]
     epochs = ck.get("history", {}).get("epoch", [0])[-1]
     today = datetime.date.today().isoformat()
-    machine = f"{cpu_name()}, {torch.get_num_threads()} threads, no GPU"
+    n = torch.get_num_threads()
+    machine = f"{cpu_name()}, {n} thread{'s' if n != 1 else ''}, no GPU"
     lines = [
         f"Produced {today} on {machine} by `{cmd}`",
         f"(checkpoint `{ckpt_path}`: {ck['model_name']}, hidden {ck['model_config']['hidden']}, "
         f"{ck['model_config'].get('layers', 3)} layers, output {ck['model_config'].get('output', 'force')}"
         f"{structure(ck['model_config'])}, "
-        f"{integ['method']} step {integ['step_size']}, {epochs} epochs "
+        f"{integration(ck)}, {epochs} epochs "
         f"of batch {tc.get('batch_size')}, {tc.get('segment')}-frame segments (stride {tc.get('segment_stride', 1)}), "
         f"augmentation {tc.get('augment') or 'none'}, {loss_name(tc)}, "
         f"trained in {meta.get('wall_s', float('nan')) / 60:.1f} min on {meta.get('n_train', '?')} trajectories).",
@@ -116,8 +126,8 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
     return f"""# Model card: N-body Neural Force Field (`models/nbody/nff.pt`)
 
 - **What it is**: `nbody_nff` — pairwise DeepONet force (branch: source mass; trunk: receiver mass and
-  relative position{structure(mc)}; hidden {mc['hidden']}, {mc['layers']} layers each) {output_name(mc)},
-  integrated with {mc['integrator']['method']} at step {mc['integrator']['step_size']} (frames are 0.1 apart).
+  relative position{structure(mc)}; hidden {mc['hidden']}, {mc['layers']} layers each) {output_name(mc)}.
+  Integration: {integration(ck)} (frames are 0.1 apart).
 - **Data**: the paper's N-body training split, generated here with REBOUND (ias15, G = 1):
   {meta.get('n_train', '?')} trajectories of 50 frames (50 each of 2-/3-body planetary/cometary), cut into
   {tc.get('segment')}-frame segments starting every {tc.get('segment_stride', 1)} frames; validation split of its own seed. `nff nbody generate --out data/nbody`.
@@ -132,20 +142,32 @@ def model_card(ckpt_path: Path, ev: dict, plans: dict, cmd: str, train_cmd: str,
 | --- | --- | --- | --- |
 {rows}
 
-- Backward planning MSE (200 scenarios): {plan_lines(plans)}.
+- Backward planning MSE (200 scenarios): {plan_lines(plans, ck)}.
 - **Against the paper's NFF** (Table 1): {versus(ev)}.
 - **Limits**: trained on radii 1–3 and 1–2 orbiting bodies; close encounters between orbiting bodies are
   chaotic and dominate the mean errors on 150-frame rollouts (the true force integrated by a fixed-step
-  solver has the same problem); see docs/RESULTS.md ("Reading the N-body numbers").
+  solver has the same problem); see docs/RESULTS.md ("Reading the N-body numbers").{cost_line(ck, ev)}
 """
 
 
-def plan_lines(plans: dict) -> str:
+def cost_line(ck: dict, ev: dict) -> str:
+    """For a checkpoint with a test-time integrator: what it costs against the training one, measured."""
+    if not ck.get("test_integrator"):
+        return ""
+    c = ev["cross_3T"]
+    return (f"\n  Its test-time integrator takes {c['nfe_per_frame']:.0f} force evaluations per cross frame on average "
+            f"({c['rollout_s']:.0f} s for the {c['n']} cross rollouts here; it trained with "
+            f"{ck['model_config']['integrator']['method']} at step {ck['model_config']['integrator']['step_size']:g}). "
+            "At fixed steps its short-range pull makes close encounters go wrong (docs/RESULTS.md, test-time integrators).")
+
+
+def plan_lines(plans: dict, ck: dict) -> str:
     """Every backward planner's within and cross MSE, for the card."""
+    own = "its test-time integrator" if ck.get("test_integrator") else "its integrator"
     parts = []
     for method, res in plans.items():
         if method.startswith("backward"):
-            how = method.partition(", ")[2] or "the checkpoint's integrator"
+            how = method.partition(", ")[2] or own
             parts.append(f"{how}: within {fmt(res['within'], 'mse')}, cross {fmt(res['cross'], 'mse')}")
     return "; ".join(parts)
 
@@ -168,33 +190,45 @@ def main() -> None:
     ap.add_argument("--data", default="data/nbody")
     ap.add_argument("--gradient", action="store_true", help="also run the gradient-optimisation planner")
     ap.add_argument("--gradient-cross-n", type=int, default=40, help="cross scenarios for the gradient planner")
-    ap.add_argument("--adaptive-plan", type=float, default=0.0, metavar="TOL",
-                    help="also plan backward with dopri5 at this tolerance (0 = not)")
     ap.add_argument("--out", default="out/results/nbody")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
     ap.add_argument("--card", default=None, help="also write this model card (e.g. models/nbody/README.md)")
     ap.add_argument("--train-log", default=None, help="/usr/bin/time -v log of the training run (peak memory)")
     ap.add_argument("--train-cmd", default="nff nbody train --config models/nbody/config.json --out runs/nbody")
     ap.add_argument("--train-where", default="2 CPU cores", help="what the training ran on, for the card")
+    ap.add_argument("--reuse", action="store_true",
+                    help="re-render from the JSON of an earlier run in --out instead of measuring again")
     a = ap.parse_args()
     out = Path(a.out)
+    if a.reuse:  # re-render from the JSON an earlier run of the same checkpoint left in --out
+        ev, plans = json.loads((out / "evaluate.json").read_text()), json.loads((out / "plan.json").read_text())
+        official, field = plans.pop("backward_official"), json.loads((out / "field.json").read_text())
+        return publish_all(a, ev, plans, official, field)
     ev = api.evaluate(a.ckpt, a.data)
     write_json(out / "evaluate.json", ev)
     plans = {"backward": api.plan(a.ckpt, a.data, method="backward")}
-    if a.adaptive_plan:
-        plans[f"backward, dopri5 {a.adaptive_plan:g}"] = api.plan(
-            a.ckpt, a.data, integrator=IntegratorConfig(method="adaptive", tol=a.adaptive_plan))
+    ck = read_checkpoint(a.ckpt)
+    trained = IntegratorConfig(**ck["model_config"]["integrator"]) if ck.get("test_integrator") else None
+    if trained:  # a checkpoint tested at another integrator than it trained with: that one too, for comparison
+        plans[f"backward, {trained.method} {trained.step_size:g} (as trained)"] = api.plan(a.ckpt, a.data, integrator=trained)
     if a.gradient:  # Adam on the initial state, 100 iterations: far costlier, so cross uses fewer scenarios
-        plans["gradient"] = {**api.plan(a.ckpt, a.data, method="gradient", splits=("within",)),
-                             **api.plan(a.ckpt, a.data, method="gradient", n=a.gradient_cross_n, splits=("cross",))}
+        # its 100 differentiated forward rollouts use the training integrator (an adaptive one is ~100x dearer)
+        name = "gradient" + (f", {trained.method} {trained.step_size:g}" if trained else "")
+        plans[name] = {**api.plan(a.ckpt, a.data, method="gradient", splits=("within",), integrator=trained),
+                       **api.plan(a.ckpt, a.data, method="gradient", n=a.gradient_cross_n, splits=("cross",),
+                                  integrator=trained)}
     official = api.plan(a.ckpt, a.data, target_frame=49)  # the official script starts from frame 49
     write_json(out / "plan.json", {**plans, "backward_official": official})
     field = api.newton_field(a.ckpt)
     write_json(out / "field.json", field)
     plot_field(field, out / "field.png")
+    publish_all(a, ev, plans, official, field)
+
+
+def publish_all(a: argparse.Namespace, ev: dict, plans: dict, official: dict, field: dict) -> None:
+    """Writes the RESULTS section (and the card, with ``--card``) from the measured dicts."""
     cmd = f"python scripts/nbody_results.py --ckpt {a.ckpt} --data {a.data}" + (
-        f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "") + (
-        f" --adaptive-plan {a.adaptive_plan:g}" if a.adaptive_plan else "")
+        f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "")
     block = render(Path(a.ckpt), ev, plans, field, cmd, official)
     print(block)
     replace_section(a.results, "nbody", block)

@@ -23,7 +23,8 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
 
 def add_integrator_option(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--integrator", default=None, metavar="METHOD[:STEP]",
-                   help=f"test-time integrator of {what}, replacing the checkpoint's (e.g. verlet:0.05)")
+                   help=f"test-time integrator of {what}, replacing the checkpoint's (e.g. verlet:0.05, or "
+                        "adaptive:1e-6 for dopri5 at that tolerance)")
 
 
 def integrator_option(a: argparse.Namespace):

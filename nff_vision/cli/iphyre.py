@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_train_parser, report, run_train
+from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,6 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--ckpt", default="models/iphyre/nff.pt")
     e.add_argument("--data", default="data/generated/iphyre")
     e.add_argument("--splits", default="within,cross")
+    add_integrator_option(e, "the rollouts")
     e.add_argument("--json", default=None)
     e.set_defaults(func=_evaluate)
 
@@ -70,9 +71,12 @@ def _train(a: argparse.Namespace) -> None:
 
 
 def _evaluate(a: argparse.Namespace) -> None:
+    from ..core.checkpoint import load_model
     from ..domains.iphyre.api import evaluate
 
-    report(evaluate(a.ckpt, a.data, tuple(a.splits.split(","))), a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
+    integrator = integrator_option(a)
+    model = a.ckpt if integrator is None else load_model(a.ckpt, integrator=integrator)
+    report(evaluate(model, a.data, tuple(a.splits.split(","))), a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
 
 
 def _plan(a: argparse.Namespace) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import bench, iphyre, nbody, phyre
+from . import bench, checkpoint, iphyre, nbody, phyre
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -14,6 +14,7 @@ def build_parser() -> argparse.ArgumentParser:
     iphyre.add_parser(sub)
     phyre.add_parser(sub)
     bench.add_parser(sub)
+    checkpoint.add_parser(sub)
     return p
 
 

@@ -25,6 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--ckpt", default="models/nbody/nff.pt")
     e.add_argument("--data", default="data/nbody")
     e.add_argument("--horizon", type=int, default=50)
+    add_integrator_option(e, "the rollouts")
+    e.add_argument("--n", type=int, default=None, help="first n trajectories of each split (default: all)")
     e.add_argument("--json", default=None)
     e.set_defaults(func=_evaluate)
 
@@ -73,7 +75,7 @@ def _train(a: argparse.Namespace) -> None:
 def _evaluate(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import evaluate
 
-    report(evaluate(a.ckpt, a.data, a.horizon), a.json, ("rmse", "fpe", "pce", "r"))
+    report(evaluate(a.ckpt, a.data, a.horizon, integrator=integrator_option(a), n=a.n), a.json, ("rmse", "fpe", "pce", "r"))
 
 
 def _plan(a: argparse.Namespace) -> None:

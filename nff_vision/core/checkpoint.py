@@ -64,12 +64,16 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", inte
 
     ``integrator`` (an ``IntegratorConfig``) replaces the checkpoint's at test time, e.g. a coarser step for
     cheaper rollouts or a finer one for backward integration; ``step_size`` replaces only the step of the
-    checkpoint's (or ``integrator``'s) method. A model without an integrator refuses either by name."""
+    checkpoint's (or ``integrator``'s) method. Without ``integrator``, a checkpoint's own test-time integrator
+    (``set_test_integrator``) replaces the one it was trained with. A model without an integrator refuses
+    either by name."""
     import nff_vision.domains  # noqa: F401 - registers every model
 
     ckpt = read_checkpoint(path)
     model = create_model(ckpt["model_name"], ckpt["model_config"])
     model.load_state_dict(ckpt["state_dict"])
+    if integrator is None:
+        integrator = integrator_at_test(ckpt)
     if integrator is not None or step_size is not None:
         if not hasattr(model, "integrator"):
             raise ValueError(f"{path}: {type(model).__name__} is a discrete transition model (one learned step "
@@ -78,3 +82,28 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", inte
         if step_size is not None:
             model.integrator = dataclasses.replace(model.integrator, step_size=step_size)
     return model.to(device).eval()
+
+
+def integrator_at_test(ckpt: dict[str, Any]):
+    """The ``IntegratorConfig`` a checkpoint is integrated with at test time, or None: the training one."""
+    from .integrate import IntegratorConfig
+
+    spec = ckpt.get("test_integrator")
+    return None if spec is None else IntegratorConfig(**spec)
+
+
+def set_test_integrator(src: str | os.PathLike, dst: str | os.PathLike, integrator: Any) -> None:
+    """Writes ``src`` to ``dst`` (atomically; the same path is allowed) with ``integrator`` as its test-time
+    integrator, or with none (``None``: test as trained). The weights, the model config (whose integrator
+    is the one it trained with) and the history are unchanged."""
+    import nff_vision.domains  # noqa: F401 - registers every model
+
+    ckpt = read_checkpoint(src)
+    model = create_model(ckpt["model_name"], ckpt["model_config"])
+    if integrator is not None and not hasattr(model, "integrator"):
+        raise ValueError(f"{src}: {type(model).__name__} has no integrator to set")
+    ckpt.pop("test_integrator", None)
+    if integrator is not None:
+        ckpt["test_integrator"] = to_dict(integrator)
+    with atomic_path(dst) as tmp:
+        torch.save(ckpt, tmp)

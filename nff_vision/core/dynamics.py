@@ -98,7 +98,7 @@ class LearnedSimulator(Simulator):
             return qd, self.acceleration(q, qd, ctx, t)
 
         cfg = self.integrator
-        (q, qd), self.last_nfe = odeint(field, (q0, qd0), times, cfg.method, cfg.step_size, cfg.tol)
+        (q, qd), self.last_nfe = odeint(field, (q0, qd0), times, cfg.method, cfg.step_size, cfg.tol, cfg.norm)
         return q.transpose(0, 1), qd.transpose(0, 1)  # [B, T, N, D]
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from ..config import apply_overrides, from_dict, to_dict
+from .integrate import IntegratorConfig
 from .registry import model_config_class
 from .train import TrainConfig
 
@@ -21,6 +22,19 @@ class Experiment:
     model: str = ""
     model_config: dict = dataclasses.field(default_factory=dict)
     train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    # the integrator the trained model is evaluated and planned with, when not the one it trains with
+    # (``"adaptive:1e-6"``, ``"verlet:0.02"``; "" = the model config's); kept in the final checkpoint
+    test_integrator: str = ""
+
+    def __post_init__(self) -> None:
+        if self.test_integrator:
+            IntegratorConfig.parse(self.test_integrator)  # a bad spec fails here, named
+
+    def checkpoint_fields(self) -> dict:
+        """What the final checkpoint keeps of this experiment besides the model and trainer configs."""
+        if not self.test_integrator:
+            return {}
+        return {"test_integrator": to_dict(IntegratorConfig.parse(self.test_integrator))}
 
 
 def read_experiment(cls: type[E], path: str | os.PathLike | None, overrides: list[str] = ()) -> E:

@@ -38,6 +38,13 @@ FIXED_GRID: dict[str, Tableau] = {
 }
 SECOND_ORDER = ("verlet",)
 METHODS = (*FIXED_GRID, *SECOND_ORDER, "adaptive")
+NORMS = ("all", "each")
+
+
+def worst_member_rms(state: State) -> torch.Tensor:
+    """The largest RMS of any batch member (dim 0) in any tensor of ``state``: the ``each`` error norm."""
+    return torch.stack([y.reshape(y.shape[0], -1).pow(2).mean(1).sqrt().max() if y.dim() else y.abs()
+                        for y in state]).max()
 
 
 @dataclasses.dataclass
@@ -47,20 +54,38 @@ class IntegratorConfig:
     method: str = "euler"
     step_size: float = 1e-3
     tol: float = 1e-5  # adaptive only: rtol = atol
+    # adaptive only: the error a step is accepted on. "all": the RMS over the whole batch (torchdiffeq's
+    # default), so one stiff member's error is diluted by the others; "each": the worst batch member's RMS
+    # (dim 0 of every state tensor), so every member is held to ``tol`` as if integrated alone
+    norm: str = "all"
 
     def __post_init__(self) -> None:
         check_method(self.method)
         if self.method != "adaptive" and not self.step_size > 0:
             raise ValueError(f"integrator step_size must be > 0, got {self.step_size}")
+        if self.norm not in NORMS:
+            raise ValueError(f"unknown error norm {self.norm!r}; valid: {list(NORMS)}")
 
     @classmethod
     def parse(cls, spec: str) -> "IntegratorConfig":
-        """``"METHOD[:STEP]"``, e.g. ``"verlet:0.02"`` or ``"adaptive"``; a bad spec is named in the error."""
-        name, _, step = spec.partition(":")
+        """``"METHOD[:STEP]"``, e.g. ``"verlet:0.02"``; for ``adaptive`` the number is the tolerance, then
+        optionally the error norm (``"adaptive:1e-6"``, ``"adaptive:1e-6:each"``; bare ``"adaptive"`` keeps the
+        defaults). A bad spec is named in the error."""
+        name, _, num = spec.partition(":")
+        num, _, norm = num.partition(":")
         try:
-            return cls(name, float(step)) if step else cls(name)
+            if norm and name != "adaptive":
+                raise ValueError("only the adaptive method takes an error norm")
+            if not num:
+                return cls(name)
+            value = float(num)
+            if name == "adaptive":
+                if not value > 0:
+                    raise ValueError(f"the adaptive tolerance must be > 0, got {value}")
+                return cls(name, tol=value, norm=norm or "all")
+            return cls(name, value)
         except ValueError as e:
-            raise ValueError(f"integrator {spec!r}: {e} (form METHOD[:STEP], e.g. verlet:0.05)") from e
+            raise ValueError(f"integrator {spec!r}: {e} (form METHOD[:STEP] or adaptive[:TOL[:NORM]], e.g. verlet:0.05)") from e
 
 
 def check_method(method: str) -> None:
@@ -111,6 +136,7 @@ def odeint(
     method: str = "euler",
     step_size: float | None = None,
     tol: float = 1e-5,
+    norm: str = "all",
 ) -> tuple[State, int]:
     """Integrates ``func`` from ``y0`` at ``t[0]`` and returns (states at every ``t`` stacked on dim 0, nfe).
 
@@ -121,6 +147,7 @@ def odeint(
         method: one of ``METHODS``.
         step_size: substep length for fixed-grid methods.
         tol: relative and absolute tolerance of the adaptive method.
+        norm: the adaptive method's error norm, ``"all"`` or ``"each"`` (``IntegratorConfig.norm``).
 
     Returns:
         ``(ys, nfe)``: ``ys[j]`` is ``[T, *y0[j].shape]``; ``nfe`` counts vector-field evaluations.
@@ -136,7 +163,10 @@ def odeint(
     if method == "adaptive":
         import torchdiffeq
 
-        ys = torchdiffeq.odeint(counted, y0, t, method="dopri5", rtol=tol, atol=tol)
+        if norm not in NORMS:
+            raise ValueError(f"unknown error norm {norm!r}; valid: {list(NORMS)}")
+        options = {"norm": worst_member_rms} if norm == "each" else None
+        ys = torchdiffeq.odeint(counted, y0, t, method="dopri5", rtol=tol, atol=tol, options=options)
         return tuple(ys), counted.nfe
     if step_size is None or not step_size > 0:
         raise ValueError(f"method {method!r} needs a step_size > 0, got {step_size}")

@@ -81,7 +81,36 @@ def test_bad_arguments_are_named():
 def test_integrator_specs_parse_and_bad_ones_are_named():
     assert IntegratorConfig.parse("verlet:0.02") == IntegratorConfig("verlet", 0.02)
     assert IntegratorConfig.parse("adaptive").method == "adaptive"
+    assert IntegratorConfig.parse("adaptive:1e-7").tol == 1e-7  # the number of an adaptive spec is its tolerance
+    with pytest.raises(ValueError, match="'adaptive:0'.*tolerance must be > 0"):
+        IntegratorConfig.parse("adaptive:0")
     with pytest.raises(ValueError, match="'verlet:fast'.*form METHOD"):
         IntegratorConfig.parse("verlet:fast")
     with pytest.raises(ValueError, match="'rk5:0.1'.*unknown integration method"):
         IntegratorConfig.parse("rk5:0.1")
+
+
+def test_the_each_norm_holds_every_batch_member_to_the_tolerance():
+    """50 slow oscillators and one fast one in a batch: the RMS over the batch dilutes the fast one's error
+    (torchdiffeq's default), the worst member's RMS does not, so only ``each`` keeps it near the tolerance."""
+    omega = torch.ones(51, 1, dtype=torch.float64)
+    omega[-1] = 20.0
+
+    def field(t, y):
+        x, v = y
+        return v, -omega ** 2 * x
+
+    x0, v0 = torch.ones(51, 1, dtype=torch.float64), torch.zeros(51, 1, dtype=torch.float64)
+    t = torch.linspace(0.0, 2.0, 5, dtype=torch.float64)
+    exact = torch.cos(omega[-1] * t)
+    err, nfe = {}, {}
+    for norm in ("all", "each"):
+        (x, _), nfe[norm] = odeint(field, (x0, v0), t, "adaptive", tol=1e-6, norm=norm)
+        err[norm] = float((x[:, -1, 0] - exact).abs().max())
+    assert err["each"] < 1e-5 < err["all"], err
+    assert nfe["each"] > nfe["all"]
+    assert IntegratorConfig.parse("adaptive:1e-6:each") == IntegratorConfig("adaptive", tol=1e-6, norm="each")
+    with pytest.raises(ValueError, match="'verlet:0.1:each'.*only the adaptive method"):
+        IntegratorConfig.parse("verlet:0.1:each")
+    with pytest.raises(ValueError, match="unknown error norm 'max'"):
+        IntegratorConfig("adaptive", tol=1e-6, norm="max")

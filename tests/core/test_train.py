@@ -63,6 +63,28 @@ def test_load_model_replaces_the_integrator_at_test_time_or_refuses_by_name(tmp_
         load_model(tmp_path / "in.pt", step_size=0.1)
 
 
+def test_a_checkpoint_keeps_its_test_time_integrator_apart_from_the_trained_one(tmp_path):
+    from nff_vision.core.checkpoint import load_model, read_checkpoint, save_checkpoint, set_test_integrator
+    from nff_vision.core.integrate import IntegratorConfig
+    from nff_vision.core.registry import create_model
+
+    nff = create_model("nbody_nff", {"integrator": {"method": "verlet", "step_size": 0.1}})
+    save_checkpoint(tmp_path / "nff.pt", nff)
+    set_test_integrator(tmp_path / "nff.pt", tmp_path / "fine.pt", IntegratorConfig("verlet", 0.02))
+    fine = read_checkpoint(tmp_path / "fine.pt")
+    assert fine["model_config"]["integrator"]["step_size"] == 0.1  # what it trained with stays on record
+    assert load_model(tmp_path / "fine.pt").integrator == IntegratorConfig("verlet", 0.02)
+    assert load_model(tmp_path / "fine.pt", integrator=IntegratorConfig("rk4", 0.05)).integrator.method == "rk4"
+    assert load_model(tmp_path / "fine.pt", step_size=0.01).integrator == IntegratorConfig("verlet", 0.01)
+    for k, v in nff.state_dict().items():
+        assert torch.equal(load_model(tmp_path / "fine.pt").state_dict()[k], v)
+    set_test_integrator(tmp_path / "fine.pt", tmp_path / "fine.pt", None)  # in place, back to as trained
+    assert load_model(tmp_path / "fine.pt").integrator == IntegratorConfig("verlet", 0.1)
+    save_checkpoint(tmp_path / "in.pt", create_model("interaction_network", {}))
+    with pytest.raises(ValueError, match="in.pt: .*no integrator to set"):
+        set_test_integrator(tmp_path / "in.pt", tmp_path / "x.pt", IntegratorConfig("verlet", 0.02))
+
+
 def test_per_segment_mse_counts_only_valid_objects():
     true = torch.zeros(2, 2, 3, 1)
     pred = torch.zeros(2, 2, 3, 1)

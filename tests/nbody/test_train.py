@@ -125,6 +125,21 @@ def test_training_can_start_from_another_checkpoints_weights(nbody_data, tmp_pat
             tmp_path / "other", progress=False)
 
 
+def test_an_experiments_test_time_integrator_reaches_its_checkpoint(nbody_data, tmp_path):
+    from nff_vision.core.integrate import IntegratorConfig
+    from nff_vision.domains.nbody.api import load_experiment
+
+    cfg = tmp_path / "exp.json"
+    cfg.write_text(json.dumps({"model": "nbody_nff", "model_config": SMALL_MODEL, "test_integrator": "adaptive:1e-6",
+                               "train": {"epochs": 1, "batch_size": 512}}))
+    ck = train(nbody_data, tmp_path / "run", load_experiment(cfg), progress=False)
+    assert load_model(ck).integrator == IntegratorConfig("adaptive", tol=1e-6)
+    assert read_checkpoint(ck)["model_config"]["integrator"]["step_size"] == 0.1  # trained as configured
+    cfg.write_text(json.dumps({"model": "nbody_nff", "test_integrator": "adaptive:fine"}))
+    with pytest.raises(ValueError, match="'adaptive:fine'"):
+        load_experiment(cfg)
+
+
 def test_cli_evaluate_writes_json(trained, nbody_data, tmp_path, capsys):
     out = tmp_path / "m.json"
     assert main(["nbody", "evaluate", "--ckpt", str(trained), "--data", str(nbody_data), "--json", str(out)]) == 0
@@ -134,6 +149,21 @@ def test_cli_evaluate_writes_json(trained, nbody_data, tmp_path, capsys):
         assert k in res["within_T"]
     assert "rmse" in capsys.readouterr().out
     assert res["within_T"]["rmse"] == evaluate(trained, nbody_data)["within_T"]["rmse"]
+
+
+def test_cli_evaluates_at_a_test_time_integrator_given_or_kept_in_the_checkpoint(trained, nbody_data, tmp_path):
+    fine, kept = tmp_path / "fine.json", tmp_path / "kept.json"
+    args = ["nbody", "evaluate", "--data", str(nbody_data), "--n", "4"]
+    assert main([*args, "--ckpt", str(trained), "--integrator", "verlet:0.02", "--json", str(fine)]) == 0
+    assert json.loads(fine.read_text())["within_T"]["n"] == 4
+    ck = tmp_path / "fine.pt"
+    assert main(["checkpoint", "integrator", "--ckpt", str(trained), "--integrator", "verlet:0.02", "--out", str(ck)]) == 0
+    assert main([*args, "--ckpt", str(ck), "--json", str(kept)]) == 0
+    with_flag, from_file = json.loads(fine.read_text()), json.loads(kept.read_text())
+    for s in ("within_T", "cross_3T"):  # the same rollouts as with the flag
+        assert from_file[s]["rmse"] == with_flag[s]["rmse"] and round(from_file[s]["nfe_per_frame"]) == 5
+    assert main([*args, "--ckpt", str(trained), "--json", str(kept)]) == 0  # the source file was left as trained
+    assert json.loads(kept.read_text())["within_T"]["rmse"] != json.loads(fine.read_text())["within_T"]["rmse"]
 
 
 def test_cli_reports_bad_input_clearly(tmp_path, capsys):

@@ -42,7 +42,7 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: Experime
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress,
                meta={"data": str(data_dir), "experiment": to_dict(exp)})
     final = out_dir / "model.pt"
-    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
+    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist, **exp.checkpoint_fields(),
                     meta={"data": str(data_dir), "n_train": len(tr),
                           "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1] if hist["wall_s"] else 0.0)})
     return final

@@ -82,7 +82,7 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
         return save_best(out_dir, hist, {"n_train": len(tr)})  # the mask bank is data, not model: not saved
     final = Path(out_dir) / "model.pt"  # stopped for time before any epoch was validated: the weights as they are
     model.force.bank = None
-    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist,
+    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist, **exp.checkpoint_fields(),
                     meta={**meta, "n_train": len(tr), "wall_s": train_wall_s(hist)})
     return final
 
