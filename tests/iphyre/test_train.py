@@ -40,6 +40,10 @@ def test_short_training_beats_constant_velocity_on_held_out_plays(trained, suppo
     res = evaluate(trained, support_data, splits=("within",))
     assert res["within"]["rmse"] < 0.5 * res["within_static"]["rmse"], res
     assert res["within"]["fpe"] < res["within_static"]["fpe"]
+    games = res["within"]["per_game"]  # where the mean comes from: per game, shares summing to one
+    assert sum(g["n"] for g in games.values()) == res["within"]["n"] == len(res["within"]["rmse_per_play"])
+    assert sum(g["share"] for g in games.values()) == pytest.approx(1.0)
+    assert sum(g["rmse"] * g["n"] for g in games.values()) == pytest.approx(res["within"]["rmse"] * res["within"]["n"], rel=1e-6)
 
 
 def test_refining_on_an_observed_failure_lowers_its_error(trained):

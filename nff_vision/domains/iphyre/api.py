@@ -114,7 +114,9 @@ def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
     """Table 1 metrics on the centres (canvas units) of moving objects, each trajectory's own length; plus
     the RMSE of moving bars' orientations (rad, unwrapped, never clipped)."""
     dyn = dynamic_only(traj)
-    res = summarize(trajectory_metrics(pred[..., :2], traj.q[..., :2], dyn.valid, traj.length))
+    per_play = trajectory_metrics(pred[..., :2], traj.q[..., :2], dyn.valid, traj.length)
+    res = summarize(per_play)
+    res["rmse_per_play"] = per_play["rmse"].tolist()
     bars = dyn.valid & (traj.ctx["ball"] < 0.5)
     frames = torch.arange(traj.n_frames)[None, :, None] < traj.length[:, None, None]
     m = (frames & bars[:, None]).double()
@@ -125,6 +127,17 @@ def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
     return res
 
 
+def per_game(rmse: list[float], games: list[str]) -> dict[str, dict[str, float]]:
+    """Per game: its plays' mean and median RMSE, their number, and its share of the summed RMSE (where the
+    split's mean error comes from), the worst share first."""
+    total = sum(rmse) or 1.0
+    out = {}
+    for g in sorted(set(games)):
+        v = torch.tensor([r for r, h in zip(rmse, games) if h == g], dtype=torch.float64)
+        out[g] = {"rmse": float(v.mean()), "rmse_median": float(v.median()), "n": len(v), "share": float(v.sum()) / total}
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]["share"]))
+
+
 def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
              splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True) -> dict[str, dict[str, Any]]:
     """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
@@ -133,6 +146,7 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
 
     Plays whose rollout diverged (NaN, inf, or a centre ``FAR`` canvas widths off) are counted and named
     (``diverged``, ``diverged_plays``) and left out of both rows, so that the two rows cover the same plays.
+    Each NFF row also has every kept play's RMSE (``rmse_per_play``) and their summary per game (``per_game``).
     """
     from ...core.checkpoint import load_model
 
@@ -154,8 +168,10 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         success = torch.as_tensor(arrays["success"])[finite]
         if diverged:  # reported, and both rows below cover the same finite plays
             pred, traj = pred[finite], traj.select(finite)
-        out[split] = {**metrics(pred, traj), **outcome(pred, traj, success), "rollout_s": wall,
-                      "diverged": len(diverged), "diverged_plays": diverged}
+        games = [g for g, keep in zip(arrays["game"], finite.tolist()) if keep]
+        res = metrics(pred, traj)
+        out[split] = {**res, **outcome(pred, traj, success), "rollout_s": wall, "diverged": len(diverged),
+                      "diverged_plays": diverged, "per_game": per_game(res["rmse_per_play"], games)}
         if baseline:
             still = traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
             out[f"{split}_static"] = {**metrics(still, traj), **outcome(still, traj, success)}
