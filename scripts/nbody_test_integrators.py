@@ -5,7 +5,8 @@
 
 Each integrator's evaluation and planning (``nff_vision.domains.nbody.api``, the same calls as
 ``nff nbody evaluate`` / ``plan --integrator M``) is kept as ``<out>/<M>.json`` and reused when present, so an
-interrupted run resumes; the table goes between ``<!-- nbody-test-integrators:begin -->`` and ``:end -->``.
+interrupted run resumes; the table goes between ``<!-- nbody-test-integrators:begin -->`` and ``:end -->``
+(``--section`` names other markers).
 """
 from __future__ import annotations
 
@@ -51,10 +52,12 @@ def main() -> None:
     ap.add_argument("--integrator", action="append", required=True, metavar="METHOD[:STEP]")
     ap.add_argument("--out", default="out/results/nbody/test_integrators")
     ap.add_argument("--results", default="docs/RESULTS.md", help='"" = print only')
+    ap.add_argument("--section", default="nbody-test-integrators", help="the docs/RESULTS.md markers to write between")
     a = ap.parse_args()
     rows = [row(spec, measure(a.ckpt, a.data, spec, Path(a.out) / f"{spec}.json")) for spec in a.integrator]
-    cmd = " ".join(["python scripts/nbody_test_integrators.py --ckpt", a.ckpt, *(f"--integrator {s}" for s in a.integrator)])
-    publish(a.results, "nbody-test-integrators", [
+    cmd = " ".join(["python scripts/nbody_test_integrators.py --ckpt", a.ckpt, *(f"--integrator {s}" for s in a.integrator),
+                    *([f"--out {a.out} --section {a.section}"] if a.section != "nbody-test-integrators" else [])])
+    publish(a.results, a.section, [
         f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (RMSE ± SEM over positions, 200 "
         "trajectories per split; planning MSE over positions and velocities of the state recovered at t = 0 from "
         "step 50; evaluations per frame of the cross rollouts; seconds of one thread for the cross rollouts and "
