@@ -63,8 +63,7 @@ class IntegratorConfig:
         check_method(self.method)
         if self.method != "adaptive" and not self.step_size > 0:
             raise ValueError(f"integrator step_size must be > 0, got {self.step_size}")
-        if self.norm not in NORMS:
-            raise ValueError(f"unknown error norm {self.norm!r}; valid: {list(NORMS)}")
+        check_norm(self.norm)
 
     @classmethod
     def parse(cls, spec: str) -> "IntegratorConfig":
@@ -91,6 +90,11 @@ class IntegratorConfig:
 def check_method(method: str) -> None:
     if method not in METHODS:
         raise ValueError(f"unknown integration method {method!r}; valid methods: {list(METHODS)}")
+
+
+def check_norm(norm: str) -> None:
+    if norm not in NORMS:
+        raise ValueError(f"unknown error norm {norm!r}; valid: {list(NORMS)}")
 
 
 class CountingField:
@@ -163,8 +167,7 @@ def odeint(
     if method == "adaptive":
         import torchdiffeq
 
-        if norm not in NORMS:
-            raise ValueError(f"unknown error norm {norm!r}; valid: {list(NORMS)}")
+        check_norm(norm)
         options = {"norm": worst_member_rms} if norm == "each" else None
         ys = torchdiffeq.odeint(counted, y0, t, method="dopri5", rtol=tol, atol=tol, options=options)
         return tuple(ys), counted.nfe
