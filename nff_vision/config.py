@@ -25,8 +25,31 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
         sub = ftype if dataclasses.is_dataclass(ftype) else None
         if sub is not None and isinstance(value, dict):
             value = from_dict(sub, value, where=f"{where}.{name}")
-        kwargs[name] = value
+        kwargs[name] = checked(ftype, value, f"{where}.{name}")
     return cls(**kwargs)
+
+
+BOOLS = {"true": True, "false": False}
+
+
+def checked(ftype: Any, value: Any, where: str) -> Any:
+    """``value`` for a field annotated ``ftype``: a bool field takes a bool (or the text true / false, any
+    case: a string is truthy, so "false" would otherwise switch the option on), a float field an int or
+    float, an int field an int; other annotations pass unchecked.
+
+    Raises:
+        TypeError: the value does not fit, naming the field and the value.
+    """
+    if ftype is bool:
+        if isinstance(value, str) and value.lower() in BOOLS:
+            return BOOLS[value.lower()]
+        if not isinstance(value, bool):
+            raise TypeError(f"{where} must be true or false, got {value!r}")
+    elif ftype in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (ftype is int and isinstance(value, float)):
+            raise TypeError(f"{where} must be {'an integer' if ftype is int else 'a number'}, got {value!r}")
+        return ftype(value)
+    return value
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -53,7 +76,8 @@ def config_diff(old: dict[str, Any], new: dict[str, Any], where: str = "") -> st
 def apply_overrides(cfg: T, overrides: list[str]) -> T:
     """Returns a copy of ``cfg`` with ``key=value`` overrides (dotted keys reach nested configs).
 
-    Values are parsed as Python literals where possible (``lr=1e-3``, ``method='rk4'`` or ``method=rk4``).
+    Values are parsed as Python literals where possible (``lr=1e-3``, ``method='rk4'`` or ``method=rk4``);
+    a bool field also takes ``true`` / ``false`` (``checked``).
     """
     import ast
 

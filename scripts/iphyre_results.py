@@ -87,9 +87,11 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") 
     today = datetime.date.today().isoformat()
     lines = [f"Measured {today} on {machine()} (`python scripts/iphyre_results.py --ckpt {args.ckpt} --plan {args.plan}`).", "",
              f"Training: `{args.train_cmd}` on the train split "
-             f"({meta.get('n_train', '?')} plays: 5 successful + 5 failed per basic game), {epochs} epochs of 6-frame "
-             f"segments (every frame transition once per epoch), batch {tc['batch_size']}, lr {tc['lr']} → {tc['lr_min']}, "
-             f"{integrator(ck['model_config'])}, {augmentation(tc)}; {wall:.1f} min on {args.train_where}"
+             f"({meta.get('n_train', '?')} plays: 5 successful + 5 failed per basic game), {epochs} epochs of "
+             f"{tc['segment']}-frame segments (every frame transition once per epoch), batch {tc['batch_size']}, "
+             f"lr {tc['lr']} → {tc['lr_min']}, "
+             + (f"starting from the weights of `{tc['init']}`, " if tc.get("init") else "")
+             + f"{integrator(ck['model_config'])}, {augmentation(tc)}; {wall:.1f} min on {args.train_where}"
              + (f", peak memory {rss_t:.2f} GiB" if rss_t else "") + ". Paper: 3000 epochs, Euler 0.005 s.", "",
              "### Prediction (Table 1, I-PHYRE columns)", "",
              f"`nff iphyre evaluate --ckpt {args.ckpt} --json out/results/iphyre/eval.json` — centres of moving objects in "
@@ -135,6 +137,11 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") 
                   + (f"; peak memory {rss_p:.2f} GiB per shard" if rss_p else "") + "."
                   + ("" if args.plan_ckpt == args.ckpt else f" Planned with `{args.plan_ckpt}`, not the checkpoint "
                      "evaluated above (every record names it by sha256)."), "", plan_table(plan), ""]
+    else:
+        lines += ["### Interactive planning (Table A5)", "",
+                  f"Not planned with this checkpoint (no records in `{args.plan}`)"
+                  + ("" if args.plan_ckpt == args.ckpt else f"; Table A5 was planned with `{args.plan_ckpt}`, "
+                     "an earlier checkpoint: the section after this one, with its own command") + ".", ""]
     return "\n".join(lines)
 
 
@@ -184,6 +191,14 @@ def bonds_text(mb: dict, law: bool) -> str:
             + f" (`model.bond_third_law`, {'on' if law else 'off'} in this checkpoint).")
 
 
+def total_epochs(ck: dict) -> int:
+    """Epochs of a checkpoint's training, those of the run it was fine-tuned from (``train.init``) included
+    where that file is still there."""
+    own = ck["history"]["epoch"][-1]
+    init = ck.get("train_config", {}).get("init")
+    return own + (total_epochs(read_checkpoint(init)) if init and Path(init).exists() else 0)
+
+
 def card(ev, args, ck, rss_t) -> str:
     tc, meta, hist = ck["train_config"], ck["meta"], ck["history"]
     mc = ck["model_config"]
@@ -195,8 +210,9 @@ def card(ev, args, ck, rss_t) -> str:
         "`nff_vision/domains/iphyre/model.py`.",
         f"- **Data**: `nff iphyre generate` — {meta.get('n_train', '?')} plays of the 10 basic games (5 successful + 5 failed "
         "each) recorded at 10 fps from the real `iphyre` 0.2.3 games on pymunk 6.11.1; validation 2 + 2 per game.",
-        f"- **Training**: `{args.train_cmd}` — {hist['epoch'][-1]} epochs, batch "
-        f"{tc['batch_size']} segments, Adam lr {tc['lr']} cosine to {tc['lr_min']}, bf16 matmuls {tc['autocast_bf16']}, "
+        f"- **Training**: `{args.train_cmd}` — {hist['epoch'][-1]} epochs"
+        + (f" from the weights of `{tc['init']}`" if tc.get("init") else "")
+        + f" of {tc['segment']}-frame segments, batch {tc['batch_size']} segments, Adam lr {tc['lr']} cosine to {tc['lr_min']}, bf16 matmuls {tc['autocast_bf16']}, "
         f"{augmentation(tc)}, seed {tc['seed']}; {meta.get('wall_s', 0) / 60:.1f} min on {args.train_where}"
         + (f", peak memory {rss_t:.2f} GiB" if rss_t else "") + ".",
         f"- **Metrics** (`python scripts/iphyre_results.py`): within RMSE {fmt(w, 'rmse')}, cross RMSE {fmt(c, 'rmse')} "
@@ -208,8 +224,8 @@ def card(ev, args, ck, rss_t) -> str:
         *([] if args.plan_ckpt == args.ckpt else [
             f"- **Planning** (Table A5 in docs/RESULTS.md) was run with `{args.plan_ckpt}`, an earlier checkpoint "
             "(its records name it by sha256), not with this one."]),
-        "- **Limits**: " + (f"trained for {hist['epoch'][-1]} of the paper's 3000 epochs (the I-PHYRE ablation in docs/RESULTS.md "
-                             "compares a 3000-epoch run); " if hist["epoch"][-1] < 3000 else "")
+        "- **Limits**: " + (f"trained for {total_epochs(ck)} of the paper's 3000 epochs (the I-PHYRE ablation in docs/RESULTS.md "
+                             "compares a 3000-epoch run); " if total_epochs(ck) < 3000 else "")
         + "long rollouts (up to 15 s) accumulate contact errors (a resting ball that drifts off its ledge falls "
         "for the rest of the play); springs and joints between two moving bodies (`impulse_spring`, `impulse_pendulum`, never "
         "seen in training) send the rollouts off. See docs/RESULTS.md.", ""])

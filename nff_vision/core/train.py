@@ -42,6 +42,13 @@ class TrainConfig:
     autocast_bf16: bool = False  # bf16 matmuls (CPU AMX / GPU); integration stays fp32
     seed: int = 0
     checkpoint_every: int = 10  # epochs
+    # also keep the weights of every this many epochs as out_dir/snapshots/epoch_NNNNN.pt (loadable models),
+    # so that an epoch can be chosen afterwards by a metric other than the validation loss; 0 = none
+    snapshot_every: int = 0
+    # decay of an exponential moving average of the weights, updated after every step (e.g. 0.999: the
+    # last ~1000 steps). Validation, best.pt, snapshots and the final weights are the average's; last.pt
+    # keeps both, so a resumed run continues the same average. 0 = none. Not in the paper.
+    ema: float = 0.0
     max_minutes: float = 0.0  # stop (with a checkpoint, mid-epoch if need be) after this wall time; 0 = no limit
     group: str = ""  # ctx key: batches are cut from a group-wise shuffled order (e.g. one task's segments
     # together, so a vision model encodes each task's masks once per step); "" = plain shuffle
@@ -56,6 +63,10 @@ class TrainConfig:
     init: str = ""
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"train.ema must lie in [0, 1) (0 = no weight average), got {self.ema}")
+        if self.snapshot_every < 0:
+            raise ValueError(f"train.snapshot_every must be >= 0 (0 = no snapshots), got {self.snapshot_every}")
         if not self.robust_scale >= 0:
             raise ValueError(f"train.robust_scale must be >= 0 (0 = plain MSE), got {self.robust_scale}")
 
@@ -128,6 +139,32 @@ def init_weights(model: nn.Module, path: str | Path) -> None:
                          f"({str(e).splitlines()[0]}); start from a checkpoint of the same model config") from None
 
 
+class WeightAverage:
+    """Exponential moving average of a model's floating-point weights (``TrainConfig.ema``)."""
+
+    def __init__(self, model: nn.Module, decay: float):
+        self.model, self.decay = model, decay
+        self.avg = {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+    @torch.no_grad()
+    def update(self) -> None:
+        for k, v in self.model.state_dict().items():
+            if v.is_floating_point():
+                self.avg[k].lerp_(v, 1.0 - self.decay)
+            else:
+                self.avg[k].copy_(v)
+
+    @contextlib.contextmanager
+    def applied(self):
+        """The model holds the averaged weights inside the block, its own again after it."""
+        own = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+        self.model.load_state_dict(self.avg)
+        try:
+            yield
+        finally:
+            self.model.load_state_dict(own)
+
+
 def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
         val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
         progress: bool = True, until: int | None = None, until_step: int | None = None,
@@ -162,6 +199,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
     start_epoch, start_step, partial, best, wall0, init_sha = 0, 0, 0.0, math.inf, 0.0, None
     last = out_dir / "last.pt"
+    average = None
     if resume and last.exists():
         ck = read_checkpoint(last)
         saved = {**to_dict(TrainConfig()), **ck.get("train_config", {})}  # fields added since keep their defaults
@@ -175,16 +213,23 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         start_step, partial = ck.get("step", 0), ck.get("partial_loss", 0.0)
         wall0 = ck.get("wall_s", history["wall_s"][-1] if history["wall_s"] else 0.0)
         init_sha = ck.get("meta", {}).get("init_sha256")
+        if cfg.ema:
+            average = WeightAverage(model, cfg.ema)
+            average.avg = ck["ema_state_dict"]
     elif cfg.init:
         init_weights(model, cfg.init)
         init_sha = sha256_file(cfg.init)
+    if cfg.ema and average is None:
+        average = WeightAverage(model, cfg.ema)
+    averaged = average.applied if average is not None else contextlib.nullcontext
     meta = {**(meta or {}), **({"init_sha256": init_sha} if init_sha else {})}
     extra = {"train_config": to_dict(cfg), "meta": meta}
 
     def checkpoint(epoch: int, step: int = 0, partial_loss: float = 0.0) -> None:
+        ema = {"ema_state_dict": average.avg} if average is not None else {}
         save_checkpoint(last, model, optimizer=opt.state_dict(), scheduler=sched.state_dict(), epoch=epoch,
                         step=step, partial_loss=partial_loss, history=history, best_val=best,
-                        wall_s=time.perf_counter() - t0, **extra)
+                        wall_s=time.perf_counter() - t0, **ema, **extra)
 
     t0 = time.perf_counter() - wall0
     model.train()
@@ -212,6 +257,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
                 nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             opt.step()
             sched.step()
+            if average is not None:
+                average.update()
             total += loss.item() * len(batch)
             bar.update(1)
             bar.set_postfix(epoch=epoch + 1, loss=f"{loss.item():.3g}")
@@ -222,6 +269,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
                 checkpoint(epoch, i + 1, sum_over_ranks(total)[0])  # out of time mid-epoch: resume at the next step
                 bar.close()
                 barrier()
+                if average is not None:
+                    model.load_state_dict(average.avg)
                 return {**history, "resume_at": [epoch, i + 1], "stopped_wall_s": time.perf_counter() - t0}
         history["epoch"].append(epoch + 1)
         history["loss"].append(sum_over_ranks(total)[0] / len(segs))
@@ -232,15 +281,21 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         out_of_time |= until_step is not None and (epoch + 1) * steps_per_epoch >= until_step
         out_of_time = any_rank(out_of_time)
         if (epoch + 1) % cfg.checkpoint_every == 0 or done or out_of_time:
-            vl = evaluate_loss(model, val_segs, cfg, loss_fn) if val_segs is not None else history["loss"][-1]
+            with averaged():
+                vl = evaluate_loss(model, val_segs, cfg, loss_fn) if val_segs is not None else history["loss"][-1]
+                if vl < best:
+                    save_checkpoint(out_dir / "best.pt", model, epoch=epoch + 1, val_loss=vl, **extra)
+            best = min(best, vl)
             history["val_loss"].append((epoch + 1, vl))
-            if vl < best:
-                best = vl
-                save_checkpoint(out_dir / "best.pt", model, epoch=epoch + 1, val_loss=vl, **extra)
             checkpoint(epoch + 1)
             bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")
+        if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
+            with averaged():
+                save_checkpoint(out_dir / "snapshots" / f"epoch_{epoch + 1:05d}.pt", model, epoch=epoch + 1, **extra)
         if out_of_time:
             break
     bar.close()
     barrier()
+    if average is not None:  # the trained model is the average (its own weights stay in last.pt)
+        model.load_state_dict(average.avg)
     return history

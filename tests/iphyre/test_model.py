@@ -120,3 +120,19 @@ def test_the_outcome_of_a_rollout_is_read_as_the_planner_reads_it():
                         {"ball": ball})
     got = outcome(pred, traj, torch.tensor([True, True, False]))
     assert got == {"outcome_accuracy": 2 / 3, "false_success": 0, "false_failure": 1}
+
+
+def test_mirror_average_gives_a_mirrored_scene_exactly_the_mirrored_force():
+    from nff_vision.domains.iphyre.data import MIRROR
+
+    m = model()
+    xy = torch.tensor([[310.0, 268.0], [262.0, 275.0], [350.0, 281.0]])  # touching a tilted bar, moving
+    q, qd, ctx = forces.scene(xy, torch.tensor([0.3, -0.2, 0.5]), torch.tensor([[20.0, 40.0], [-30.0, 5.0], [0.0, 60.0]]))
+    qd[:, 1, 2] = 0.7 * 0.1  # spinning balls (q holds 0.1 θ)
+    with torch.no_grad():
+        plain, plain_m = m.force(q, qd, ctx), m.force(q * MIRROR, qd * MIRROR, ctx) * MIRROR
+        m.force.cfg.mirror_average = True
+        sym, sym_m = m.force(q, qd, ctx), m.force(q * MIRROR, qd * MIRROR, ctx) * MIRROR
+    assert (plain[:, 1] - plain_m[:, 1]).abs().max() > 1e-4  # the bare field is not symmetric...
+    assert torch.allclose(sym, sym_m, atol=1e-6)  # ...its mirror average is
+    assert torch.allclose(sym, 0.5 * (plain + plain_m), atol=1e-6)

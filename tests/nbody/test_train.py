@@ -69,7 +69,7 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
     tr = load_trajectories(nbody_data / "train.npz")
     val = load_trajectories(nbody_data / "val.npz")
     # with rotated segments: a resumed run must draw the same rotations
-    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1, augment="rotate")
+    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1, augment="rotate", snapshot_every=2)
 
     def model():
         torch.manual_seed(0)
@@ -77,6 +77,11 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
 
     full = model()
     fit(full, tr, cfg, tmp_path / "full", val=val, progress=False)
+    snaps = sorted(p.name for p in (tmp_path / "full" / "snapshots").iterdir())
+    assert snaps == ["epoch_00002.pt", "epoch_00004.pt"]  # every snapshot_every epochs, loadable models
+    last = load_model(tmp_path / "full" / "snapshots" / "epoch_00004.pt")
+    for (k, a), b in zip(full.state_dict().items(), last.state_dict().values()):
+        assert torch.equal(a, b), k
     part = model()
     fit(part, tr, cfg, tmp_path / "part", val=val, progress=False, until=2)  # "killed" after epoch 2
     assert read_checkpoint(tmp_path / "part" / "last.pt")["epoch"] == 2
@@ -229,3 +234,29 @@ def test_two_process_training_equals_one_process(nbody_data, tmp_path):
     assert 0 < sec < math.inf
     with pytest.raises(ValueError, match="--procs must be >= 1"):
         launch(0, train, data, tmp_path / "zero", exp, False)
+
+
+def test_weight_average_resumes_exactly_and_is_what_training_returns(nbody_data, tmp_path):
+    tr = load_trajectories(nbody_data / "train.npz")
+    cfg = TrainConfig(epochs=3, batch_size=512, lr=1e-3, checkpoint_every=1, ema=0.9, snapshot_every=3)
+
+    def model():
+        torch.manual_seed(0)
+        return create_model("nbody_nff", {**SMALL_MODEL, "hidden": 16})
+
+    full = model()
+    fit(full, tr, cfg, tmp_path / "full", progress=False)
+    raw = read_checkpoint(tmp_path / "full" / "last.pt")
+    key = next(k for k, v in raw["state_dict"].items() if v.is_floating_point())
+    assert not torch.equal(raw["state_dict"][key], full.state_dict()[key])  # trained weights ≠ their average
+    assert torch.equal(raw["ema_state_dict"][key], full.state_dict()[key])  # the model returned is the average
+    snap = read_checkpoint(tmp_path / "full" / "snapshots" / "epoch_00003.pt")["state_dict"]
+    assert torch.equal(snap[key], full.state_dict()[key])
+    part = model()
+    fit(part, tr, cfg, tmp_path / "part", progress=False, until=1)
+    resumed = model()
+    fit(resumed, tr, cfg, tmp_path / "part", progress=False)
+    for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
+        assert torch.allclose(a, b, atol=1e-6), k
+    with pytest.raises(ValueError, match="train.ema"):
+        TrainConfig(ema=1.0)

@@ -30,7 +30,7 @@ from ...core.dynamics import LearnedSimulator
 from ...core.force_field import DeepONetField
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
-from .data import ANGLE_SCALE
+from .data import ANGLE_SCALE, MIRROR
 from .simulate import JOINT, SPRING
 
 assert (JOINT, SPRING) == (1, 2), "pair kinds are 0 contact, 1 joint, 2 spring (one-hot below)"
@@ -54,6 +54,10 @@ class IPhyreNFFConfig:
     # ball to a static block, so this changes nothing there. Off: on the cross games' moving bonds
     # (impulse_spring, impulse_pendulum) it did not stop the rollouts from diverging (docs/RESULTS.md).
     bond_third_law: bool = False
+    # the force as the mean of the field and its mirror image (x -> -x, θ -> -θ, force and torque mirrored
+    # back), so that a mirrored scene gets exactly the mirrored force: left-right symmetry by construction
+    # instead of only by augmentation (train.augment=mirror). Twice the force evaluations. Not in the paper.
+    mirror_average: bool = False
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.005))
 
@@ -111,6 +115,15 @@ class IPhyreForce(nn.Module):
         self.log_k = nn.Parameter(torch.tensor([math.log(2.0), math.log(3.0)]))
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        if not self.cfg.mirror_average:
+            return self.one_side(q, qd, ctx)
+        m = MIRROR.to(q)  # the field sees only relative positions, so x -> -x mirrors as well as 1 - x
+        B = q.shape[0]  # both sides in one batch: every per-scene context entry twice
+        twice = {k: torch.cat([v, v]) if torch.is_tensor(v) and v.dim() and v.shape[0] == B else v for k, v in ctx.items()}
+        both = self.one_side(torch.cat([q, q * m]), torch.cat([qd, qd * m]), twice)
+        return 0.5 * (both[:B] + m * both[B:])
+
+    def one_side(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         B, N = q.shape[:2]
         obj = self.objects(q, qd, ctx)
         pr = self.pairs(q, qd, ctx, obj)
