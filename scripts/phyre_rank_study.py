@@ -94,7 +94,11 @@ def neighbour_mean(actions: np.ndarray, score: np.ndarray, k: int) -> np.ndarray
     return s[nn].mean(1)
 
 
-def rankings(d: dict, seed: int, task: str, variants: bool = True) -> dict[str, np.ndarray]:
+SPREADS = (0.5, 1.0, 2.0)  # radii of plan.spread_order studied
+
+
+def rankings(d: dict, seed: int, task: str, variants: bool = True,
+             spreads: tuple[float, ...] = SPREADS) -> dict[str, np.ndarray]:
     """Every ranking studied (only the ``MAIN`` ones without ``variants``), as orders of the task's valid
     candidates."""
     a, c, gap = d["score_analytic"], d["score_classifier"], d["gap"]
@@ -121,6 +125,10 @@ def rankings(d: dict, seed: int, task: str, variants: bool = True) -> dict[str, 
     for wt in (0.25, 0.5, 0.75):
         out[f"rank mix of classifier and touching, classifier weight {wt}"] = plan.best_first(
             wt * percentile(c) + (1 - wt) * percentile(prio))
+    summary = plan.outcome_summary(gap)
+    for r in spreads:
+        out[f"touching, spread {r}"] = plan.spread_order(prio, summary, r)
+        out[f"classifier, spread {r}"] = plan.spread_order(c, summary, r)
     for k in (4, 8, 16):
         out[f"touching, mean of {k} neighbours"] = plan.best_first(neighbour_mean(d["actions"], prio, k))
         out[f"classifier, mean of {k} neighbours"] = plan.best_first(neighbour_mean(d["actions"], c, k))
@@ -175,6 +183,9 @@ def report(args) -> None:
     tasks = [f.stem.replace("-", ":") for f in files]
     logs: dict[str, list[list[int]]] = {}
     solvable, frac, data = [], [], []
+    merged = plan.merge(args.plan) if args.plan else None
+    spread = merged["config"].get("spread", 0.0) if merged else 0.0
+    spreads = tuple(sorted(set(SPREADS) | ({spread} if spread else set())))
     for task, f in zip(tasks, files):
         try:
             d = dict(np.load(f))
@@ -185,7 +196,7 @@ def report(args) -> None:
         solved = np.array([is_solved(s) for s in d["status"]])
         solvable.append(bool(solved.any()))
         frac.append(float(solved.mean()) if len(solved) else 0.0)
-        for name, order in rankings(d, 0, task).items():
+        for name, order in rankings(d, 0, task, spreads=spreads).items():
             logs.setdefault(name, []).append(attempts_in_order(d["status"][order].tolist()))
     print(f"{len(tasks)} tasks ({meta['config']['candidates']} candidates each); {sum(solvable)} have a solving "
           f"candidate; solving share of valid candidates: mean {np.mean(frac):.4f}, median {np.median(frac):.4f}")
@@ -195,13 +206,16 @@ def report(args) -> None:
         print(f"{name:45s} AUCCESS {res[name][0]:6.2f}  solved@1 {res[name][1]:5.1f}%  solved@100 {res[name][2]:5.1f}%")
     template_table(tasks, data)
     candidates_table(tasks, data, meta["config"]["candidates"])
-    if args.plan:
-        merged = plan.merge(args.plan)
+    if merged:
         if merged["tasks"] != len(tasks):
             raise SystemExit(f"{args.plan} has {merged['tasks']} tasks, the study {len(tasks)}")
         order = {"margin": "analytic, margin (the rule before 2026-12-17)",
                  "touching": "analytic, touching (goal_priority)"}[merged["config"].get("analytic", "margin")]
-        for name, mine in (("random", "random"), ("analytic", order), ("classifier", "classifier")):
+        if spread and merged["config"].get("analytic", "margin") != "touching":
+            raise SystemExit(f"{args.plan} spreads the margin order; the study spreads only the touching one")
+        order, clf = ((f"touching, spread {spread}", f"classifier, spread {spread}") if spread
+                      else (order, "classifier"))
+        for name, mine in (("random", "random"), ("analytic", order), ("classifier", clf)):
             print(f"check {name}: plan {merged[name]['auccess']:.2f}, study {res[mine][0]:.2f}")
     if args.json:
         Path(args.json).write_text(json.dumps({"tasks": tasks, "solvable": solvable, "solving_share": frac,

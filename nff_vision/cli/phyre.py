@@ -60,6 +60,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--analytic", default="touching", choices=("touching", "margin"),
                     help="the analytic scorer's order: touching = reached first, by frames touching (default); "
                          "margin = deepest overlap first (plans before 2026-12-17)")
+    pl.add_argument("--spread", type=float, default=0.0,
+                    help="after a failed attempt, pass over candidates whose predicted goal-gap series lies within "
+                         "this distance of it (plan.spread_order; 1.0 ~ 12 px in every frame); 0 = off")
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_plan)
 
@@ -150,7 +153,8 @@ def _plan(args: argparse.Namespace) -> None:
         raise ValueError(f"--shard {args.shard!r}: expected i/n, e.g. 0/2") from None
     if not args.merge:
         cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
-                              tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic)
+                              tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic,
+                              spread=args.spread)
         nff = load_model(args.nff)
         clf = None if args.classifier == "none" else load_model(args.classifier)
         models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+import threading
+import time
 from typing import Any, Callable, Iterable
 
 import torch
@@ -80,12 +82,26 @@ def launch(procs: int, fn: Callable[..., Any], *args: Any) -> None:
         fn(*args)
         return
     with tempfile.TemporaryDirectory() as tmp:
-        mp.spawn(_worker, args=(procs, os.path.join(tmp, "rendezvous"), fn, args), nprocs=procs, join=True)
+        mp.spawn(_worker, args=(procs, os.path.join(tmp, "rendezvous"), os.getpid(), fn, args), nprocs=procs,
+                 join=True)
 
 
-def _worker(rank: int, world: int, rendezvous: str, fn: Callable[..., Any], args: tuple) -> None:
+def exit_with(parent: int, every_s: float = 1.0) -> None:
+    """Ends this process (exit code 1) soon after process ``parent`` is gone. A launcher killed by a signal
+    cannot join its workers; without this they would go on training, unseen, on the cores of the next job.
+    Rank 0's checkpoints are written atomically, so stopping between two writes loses nothing written."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-launcher", daemon=True).start()
+
+
+def _worker(rank: int, world: int, rendezvous: str, parent: int, fn: Callable[..., Any], args: tuple) -> None:
     from ..runtime import configure
 
+    exit_with(parent)
     configure()
     torch.set_num_threads(1)
     dist.init_process_group("gloo", init_method=f"file://{rendezvous}", rank=rank, world_size=world)

@@ -102,6 +102,23 @@ def test_goal_priority_ranks_reached_goals_by_frames_touching_not_by_overlap_dep
         plan.PlanConfig(analytic="depth")
 
 
+def test_spread_order_passes_over_near_copies_of_earlier_picks():
+    reached, near_copy, other, far = np.r_[[50.0] * 8, [0.0] * 9], np.r_[[50.0] * 8, [0.5] * 9], \
+        np.r_[[50.0] * 12, [0.0] * 5], np.full(17, 50.0)
+    gap = np.stack([reached, near_copy, other, far, far + np.nan])
+    summary = plan.outcome_summary(gap)
+    assert summary.max() == 1.0 and np.isfinite(summary).all()  # capped at 50 px; a NaN gap counts as the cap
+    score = np.array([0.9, 0.8, 0.5, -1.0, -np.inf])
+    assert plan.spread_order(score, summary, 0.0).tolist() == [0, 1, 2, 3, 4]  # off: best first
+    # candidate 1 predicts nearly the same outcome as 0 (0.5 px in 9 frames: distance 0.03), so it waits
+    # until every candidate far from an earlier pick has been tried; 3 and 4 predict the same miss
+    assert plan.spread_order(score, summary, 0.1).tolist() == [0, 2, 3, 1, 4]
+    assert plan.spread_order(score, summary, 0.1, picks=2).tolist() == [0, 2, 1, 3, 4]  # then best first
+    assert plan.spread_order(score, summary, 0.01).tolist() == [0, 1, 2, 3, 4]  # radius below their distance
+    with pytest.raises(ValueError, match="spread=nan"):
+        plan.PlanConfig(spread=float("nan"))
+
+
 def test_goal_gap_is_the_distance_between_the_moved_masks(small):
     shard = small.shard(2)
     bank = BankBuilder()
@@ -248,5 +265,14 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
         plan.run(tmp_path / "m", None, None, cfg, progress=False)
     with pytest.raises(ValueError, match="candidates=0"):
         plan.PlanConfig(candidates=0)
+    # a plan.json written before a field existed resumes with that field's default
+    shutil.copytree(root / "whole", tmp_path / "o")
+    meta = json.loads((tmp_path / "o" / "plan.json").read_text())
+    del meta["config"]["spread"]
+    (tmp_path / "o" / "plan.json").write_text(json.dumps(meta))
+    assert plan.run(tmp_path / "o", None, None, cfg, progress=False, models=meta["models"]) == meta["tasks"]
+    with pytest.raises(ValueError, match=r"another config \(spread: 0.0 -> 1.0"):
+        plan.run(tmp_path / "o", None, None, plan.PlanConfig(candidates=40, tasks_per_template=1, spread=1.0),
+                 progress=False, models=meta["models"])
     with pytest.raises(ValueError, match="shard 2/2"):
         plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)

@@ -45,12 +45,18 @@ class PlanConfig:
     # how the analytic scorer orders candidates (goal.ANALYTIC_ORDERS): "touching" = goal_priority;
     # "margin" = goal_score, the deepest overlap first (the rule of the plans before 2026-12-17)
     analytic: str = "touching"
+    # after each failed attempt, candidates whose predicted outcome (``outcome_summary``) lies within this
+    # distance of the failed one's go behind all others (``spread_order``); 0 = plain best-first. Not in
+    # the paper.
+    spread: float = 0.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.candidates <= 100_000:
             raise ValueError(f"candidates={self.candidates}: the action cache has 100,000 actions; ask for 1 to 100000")
         if self.analytic not in ANALYTIC_ORDERS:
             raise ValueError(f"analytic={self.analytic!r}: choose one of {sorted(ANALYTIC_ORDERS)}")
+        if not self.spread >= 0:  # NaN too
+            raise ValueError(f"spread={self.spread}: need a distance >= 0 (0 = off)")
         if self.tasks_per_template < 0 or self.batch < 1:
             raise ValueError(f"tasks_per_template={self.tasks_per_template} must be >= 0 (0 = all) and "
                              f"batch={self.batch} >= 1")
@@ -93,21 +99,47 @@ def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500,
     return out
 
 
-def rank_candidates(nff, classifier, scene, task_id: str, batch: int = 500,
-                    analytic: str = "touching") -> tuple[np.ndarray, dict[str, np.ndarray], int]:
-    """Scores of the valid candidates of a ``bridge.CandidateScene`` from their NFF-predicted rollouts.
-
-    Returns (candidate indices ``[V]`` into ``scene.actions``, {scorer: scores ``[V]``, higher is better},
-    the number of predicted rollouts that were not finite).
-    """
-    p = predicted_scores(nff, classifier, scene, task_id, batch, analytic)
-    scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
-    return p["index"], scores, int((~p["finite"]).sum())
-
-
 def best_first(score: np.ndarray) -> np.ndarray:
     """Positions of ``score`` ``[V]`` from highest to lowest; ties keep cache order."""
     return np.argsort(-np.asarray(score), kind="stable")
+
+
+GAP_CAP_PX = 50.0  # gaps beyond this count alike in ``outcome_summary``
+
+
+def outcome_summary(gap: np.ndarray) -> np.ndarray:
+    """``[V, T]`` summary of predicted goal-gap series ``gap`` ``[V, T]`` (px) for ``spread_order``: each
+    gap capped at ``GAP_CAP_PX`` and divided by it (a non-finite gap counts as the cap), so two candidates
+    that differ by 1 lie 50 px apart in one frame or ~12 px apart in every one of 17."""
+    g = np.nan_to_num(np.asarray(gap, np.float64), nan=GAP_CAP_PX, posinf=GAP_CAP_PX, neginf=-GAP_CAP_PX)
+    return np.minimum(g, GAP_CAP_PX) / GAP_CAP_PX
+
+
+def spread_order(score: np.ndarray, summary: np.ndarray, radius: float,
+                 picks: int = MAX_TEST_ATTEMPTS) -> np.ndarray:
+    """Best first, but every candidate within ``radius`` (Euclidean, in ``summary`` ``[V, D]``) of an
+    earlier pick is passed over while another is left: the first ``picks`` positions go to the candidates
+    with the fewest earlier picks near them, best ``score`` ``[V]`` first among those; the rest follow
+    best-first. An attempt is only made after every earlier one failed, so this fixed order is what
+    skipping near-copies of failed attempts would submit (soft non-maximum suppression)."""
+    score = np.asarray(score, np.float64)
+    order = best_first(score)
+    if radius <= 0 or len(score) < 2:
+        return order
+    summary = np.asarray(summary, np.float64).reshape(len(score), -1)
+    near = np.zeros(len(score), np.int64)
+    rank = np.empty(len(score), np.int64)
+    rank[order] = np.arange(len(score))  # best-first position of each candidate
+    free = np.ones(len(score), bool)
+    chosen = []
+    for _ in range(min(picks, len(score))):
+        left = np.flatnonzero(free)
+        i = left[np.lexsort((rank[left], near[left]))[0]]  # fewest near picks, then best
+        chosen.append(i)
+        free[i] = False
+        near += ((summary - summary[i]) ** 2).sum(1) <= radius ** 2
+    rest = order[free[order]]
+    return np.concatenate([np.array(chosen, np.int64), rest])
 
 
 def random_order(seed: int, task_id: str, n: int) -> np.ndarray:
@@ -133,11 +165,14 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     handle, _, _ = worker.init([task_id])
     scene = worker.candidates(handle, 0, cache[: cfg.candidates])
     t_place = time.perf_counter() - t0
-    idx, scores, nonfinite = rank_candidates(nff, classifier, scene, task_id, cfg.batch, cfg.analytic)
+    p = predicted_scores(nff, classifier, scene, task_id, cfg.batch, cfg.analytic)
+    idx, nonfinite = p["index"], int((~p["finite"]).sum())
+    scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
     t_score = time.perf_counter() - t0 - t_place
     orders = {"random": idx[random_order(cfg.seed, task_id, len(idx))]}
+    summary = outcome_summary(p["gap"])
     for name, s in scores.items():
-        orders[name] = idx[best_first(s)]
+        orders[name] = idx[spread_order(s, summary, cfg.spread)]
     attempts = {name: submit(worker, handle, 0, scene.actions[o]) for name, o in orders.items()}
     return {"task": task_id, "candidates": int(len(scene.actions)), "valid": int(len(idx)), "attempts": attempts,
             "nonfinite_rollouts": nonfinite,
@@ -169,6 +204,7 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
         plan = {"config": dataclasses.asdict(cfg), "tasks": tasks, "models": models or {}}
         if (out / "plan.json").exists():
             old = json.loads((out / "plan.json").read_text())
+            old["config"] = {**dataclasses.asdict(PlanConfig()), **old["config"]}  # fields added since: defaults
             if old["config"] != plan["config"]:
                 diff = config_diff(old["config"], plan["config"])
                 raise ValueError(f"{out} holds a plan with another config ({diff}); resume it with that config or "
