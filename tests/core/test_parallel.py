@@ -6,7 +6,7 @@ import sys
 import time
 
 LAUNCHER = """
-import sys, time
+import sys
 from nff_vision.core.parallel import launch
 from tests.core.test_parallel import write_pid_and_wait
 if __name__ == "__main__":
