@@ -46,9 +46,12 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
     lines = ["| ranking | AUCCESS (ours) | AUCCESS by phyre.Evaluator | solved at 1st attempt (%) | solved within 100 (%) |",
              "| --- | --- | --- | --- | --- |"]
     order = res["config"].get("analytic", "margin")  # plans before 2026-12-17 ranked by the margin
+    spread = res["config"].get("spread", 0.0)  # plans before 2026-12-18 did not spread
     for key, label in NAMES.items():
         if key == "analytic":
-            label += f" ({ANALYTIC_WORDS[order]})"
+            label += f" ({ANALYTIC_WORDS[order]}{f', spread {spread:g}' if spread else ''})"
+        if key == "classifier" and spread:
+            label += f" (spread {spread:g})"
         if key in res:
             r = res[key]
             lines.append(f"| {label} | {r['auccess']:.2f} | {r['auccess_phyre']:.2f} | {r['solved_at_1']:.1f} | "
@@ -112,6 +115,12 @@ def prediction_line(ev: dict, test_data: str, at=(1, 4, 16)) -> str:
             f"{pick('diverged', '.0%')}.")
 
 
+def spread_words(cfg: dict) -> str:
+    r = cfg.get("spread", 0.0)
+    return (f" (spread {r:g}: after each failed attempt, candidates whose predicted goal-gap series lies within "
+            f"{r:g} of it go behind the others)") if r else ""
+
+
 def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> str:
     cfg = res["config"]
     tpt = cfg["tasks_per_template"]
@@ -119,11 +128,11 @@ def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> s
     which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of {templates}"
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
-`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""} --out {args.plan}`
+`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""} --out {args.plan}`
 (classifier {classifier_line(Path(args.classifier), rss_c)}).
 
 {name} fold {cfg['fold']}, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's
-100k cache per task ({res['valid_candidates_mean']:.0f} valid on average), ranked, and submitted in order to
+100k cache per task ({res['valid_candidates_mean']:.0f} valid on average), ranked{spread_words(cfg)}, and submitted in order to
 the real simulator until solved or 100 valid attempts. All rankings see the same candidates and tasks in the
 same run. {res['wall_s_per_task']:.1f} s per task on this machine, {res['score_s_per_task']:.1f} s of it
 predicting and scoring{'' if rss_p is None else f'; peak memory {rss_p:.2f} GiB'}.

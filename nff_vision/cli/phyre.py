@@ -60,9 +60,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--analytic", default="touching", choices=("touching", "margin"),
                     help="the analytic scorer's order: touching = reached first, by frames touching (default); "
                          "margin = deepest overlap first (plans before 2026-12-17)")
-    pl.add_argument("--spread", type=float, default=0.0,
+    pl.add_argument("--spread", type=float, default=1.0,
                     help="after a failed attempt, pass over candidates whose predicted goal-gap series lies within "
-                         "this distance of it (plan.spread_order; 1.0 ~ 12 px in every frame); 0 = off")
+                         "this distance of it (plan.spread_order; 1.0 ~ 12 px in every frame; default 1.0); "
+                         "0 = plain best-first (plans before 2026-12-18)")
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_plan)
 

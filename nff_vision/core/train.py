@@ -36,6 +36,10 @@ class TrainConfig:
     batch_size: int = 2250  # segments per step (paper: 50 trajectories x 45 segments)
     lr: float = 5e-4
     lr_min: float = 1e-7
+    # steps over which the learning rate ramps linearly up to the cosine schedule (lr/W at the first step,
+    # the full schedule from step W on), e.g. for a fine-tune whose optimiser starts fresh; 0 = none (the
+    # paper's). Not in the paper.
+    warmup_steps: int = 0
     weight_decay: float = 1e-5
     velocity_weight: float = 1.0
     grad_clip: float = 0.0  # max gradient norm; 0 disables
@@ -65,10 +69,25 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"train.ema must lie in [0, 1) (0 = no weight average), got {self.ema}")
+        if self.warmup_steps < 0:
+            raise ValueError(f"train.warmup_steps must be >= 0 (0 = no warmup), got {self.warmup_steps}")
         if self.snapshot_every < 0:
             raise ValueError(f"train.snapshot_every must be >= 0 (0 = no snapshots), got {self.snapshot_every}")
         if not self.robust_scale >= 0:
             raise ValueError(f"train.robust_scale must be >= 0 (0 = plain MSE), got {self.robust_scale}")
+
+
+def lr_schedule(opt: torch.optim.Optimizer, cfg: TrainConfig, total_steps: int) -> torch.optim.lr_scheduler.LRScheduler:
+    """Cosine from ``cfg.lr`` to ``cfg.lr_min`` over ``total_steps`` steps; with ``cfg.warmup_steps`` = W its
+    values times a linear ramp min(1, (step + 1) / W)."""
+    if not cfg.warmup_steps:
+        return torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=total_steps, eta_min=cfg.lr_min)
+
+    def factor(step: int) -> float:
+        cosine = cfg.lr_min + (cfg.lr - cfg.lr_min) * (1 + math.cos(math.pi * min(step, total_steps) / total_steps)) / 2
+        return min(1.0, (step + 1) / cfg.warmup_steps) * cosine / cfg.lr
+
+    return torch.optim.lr_scheduler.LambdaLR(opt, factor)
 
 
 def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor, per_segment: bool = False) -> torch.Tensor:
@@ -195,7 +214,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     rank, world = rank_world()
     progress = progress and rank == 0
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch, eta_min=cfg.lr_min)
+    sched = lr_schedule(opt, cfg, cfg.epochs * steps_per_epoch)
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
     start_epoch, start_step, partial, best, wall0, init_sha = 0, 0, 0.0, math.inf, 0.0, None
     last = out_dir / "last.pt"

@@ -1,8 +1,10 @@
+import math
+
 import pytest
 import torch
 
 from nff_vision.core.data import Trajectories
-from nff_vision.core.train import TrainConfig, epoch_order, masked_mse, robust_mean
+from nff_vision.core.train import TrainConfig, epoch_order, lr_schedule, masked_mse, robust_mean
 
 
 def trajectories(groups: list[int]) -> Trajectories:
@@ -107,3 +109,24 @@ def test_robust_loss_is_mse_for_small_errors_and_caps_an_outliers_gradient():
     assert err.grad[3] < 1e-3 * err.grad[0]  # under plain MSE all four would weigh the same
     with pytest.raises(ValueError, match="train.robust_scale"):
         TrainConfig(robust_scale=-1.0)
+
+
+def schedule(cfg: TrainConfig, steps: int) -> list[float]:
+    opt = torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=cfg.lr)
+    sched, lrs = lr_schedule(opt, cfg, steps), []
+    for _ in range(steps):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    return lrs
+
+
+def test_warmup_ramps_linearly_into_the_cosine_schedule():
+    cfg = TrainConfig(lr=1e-3, lr_min=1e-5)
+    plain, warm = schedule(cfg, 20), schedule(TrainConfig(lr=1e-3, lr_min=1e-5, warmup_steps=4), 20)
+    cosine = [1e-5 + (1e-3 - 1e-5) * (1 + math.cos(math.pi * s / 20)) / 2 for s in range(20)]
+    assert plain == pytest.approx(cosine)  # warmup 0: the cosine alone, as before the field existed
+    assert warm[:4] == pytest.approx([(s + 1) / 4 * cosine[s] for s in range(4)])  # lr/4 at the first step
+    assert warm[4:] == pytest.approx(cosine[4:])
+    with pytest.raises(ValueError, match="train.warmup_steps must be >= 0"):
+        TrainConfig(warmup_steps=-1)

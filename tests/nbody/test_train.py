@@ -68,8 +68,9 @@ def test_gradient_planner_moves_the_rollout_onto_the_target(trained, nbody_data)
 def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
     tr = load_trajectories(nbody_data / "train.npz")
     val = load_trajectories(nbody_data / "val.npz")
-    # with rotated segments: a resumed run must draw the same rotations
-    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1, augment="rotate", snapshot_every=2)
+    # with rotated segments (a resumed run must draw the same rotations) and a warmup longer than an epoch
+    cfg = TrainConfig(epochs=4, batch_size=512, lr=1e-3, checkpoint_every=1, augment="rotate", snapshot_every=2,
+                      warmup_steps=5)
 
     def model():
         torch.manual_seed(0)

@@ -1,5 +1,6 @@
 """Planning through the real phyre: candidate placement, the analytic goal scorer, the rollout classifier,
 AUCCESS of ranked submissions, and sharded runs."""
+import dataclasses
 import json
 
 import numpy as np
@@ -265,14 +266,15 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
         plan.run(tmp_path / "m", None, None, cfg, progress=False)
     with pytest.raises(ValueError, match="candidates=0"):
         plan.PlanConfig(candidates=0)
-    # a plan.json written before a field existed resumes with that field's default
+    # a plan.json written before spread existed was made without it: it resumes as spread 0, not the default
     shutil.copytree(root / "whole", tmp_path / "o")
     meta = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert meta["config"]["spread"] == cfg.spread == 1.0
     del meta["config"]["spread"]
     (tmp_path / "o" / "plan.json").write_text(json.dumps(meta))
-    assert plan.run(tmp_path / "o", None, None, cfg, progress=False, models=meta["models"]) == meta["tasks"]
     with pytest.raises(ValueError, match=r"another config \(spread: 0.0 -> 1.0"):
-        plan.run(tmp_path / "o", None, None, plan.PlanConfig(candidates=40, tasks_per_template=1, spread=1.0),
-                 progress=False, models=meta["models"])
+        plan.run(tmp_path / "o", None, None, cfg, progress=False, models=meta["models"])
+    legacy = dataclasses.replace(cfg, spread=0.0)
+    assert plan.run(tmp_path / "o", None, None, legacy, progress=False, models=meta["models"]) == meta["tasks"]
     with pytest.raises(ValueError, match="shard 2/2"):
         plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)

@@ -47,8 +47,8 @@ class PlanConfig:
     analytic: str = "touching"
     # after each failed attempt, candidates whose predicted outcome (``outcome_summary``) lies within this
     # distance of the failed one's go behind all others (``spread_order``); 0 = plain best-first. Not in
-    # the paper.
-    spread: float = 0.0
+    # the paper; 1.0 since 2026-12-18 (docs/RESULTS.md, "spreading the ranking").
+    spread: float = 1.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.candidates <= 100_000:
@@ -60,6 +60,10 @@ class PlanConfig:
         if self.tasks_per_template < 0 or self.batch < 1:
             raise ValueError(f"tasks_per_template={self.tasks_per_template} must be >= 0 (0 = all) and "
                              f"batch={self.batch} >= 1")
+
+
+# what plans written before a field of PlanConfig existed were made with, where that is not its default now
+LEGACY = {"spread": 0.0}
 
 
 def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
@@ -204,7 +208,8 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
         plan = {"config": dataclasses.asdict(cfg), "tasks": tasks, "models": models or {}}
         if (out / "plan.json").exists():
             old = json.loads((out / "plan.json").read_text())
-            old["config"] = {**dataclasses.asdict(PlanConfig()), **old["config"]}  # fields added since: defaults
+            # fields added since: what those plans were made with
+            old["config"] = {**dataclasses.asdict(PlanConfig()), **LEGACY, **old["config"]}
             if old["config"] != plan["config"]:
                 diff = config_diff(old["config"], plan["config"])
                 raise ValueError(f"{out} holds a plan with another config ({diff}); resume it with that config or "
