@@ -8,18 +8,18 @@ PHYRE_VENV := .venv-phyre
 
 setup: $(VENV)/.installed $(PHYRE_VENV)/.installed
 
-# Re-installs only when pyproject.toml changes; a second `make setup` is a no-op.
-$(VENV)/.installed: pyproject.toml
+# Re-installs only when pyproject.toml or constraints.txt changes; a second `make setup` is a no-op.
+$(VENV)/.installed: pyproject.toml constraints.txt
 	@command -v $(PY311) >/dev/null || { echo "error: $(PY311) not found; install Python 3.11 or pass PY311=/path/to/python3.11" >&2; exit 1; }
 	test -x $(VENV)/bin/python || $(PY311) -m venv $(VENV)
 	$(VENV)/bin/pip install -q --upgrade pip
-	$(VENV)/bin/pip install -q -e .
+	$(VENV)/bin/pip install -q -c constraints.txt -e .
 	touch $@
 
-$(PHYRE_VENV)/.installed: scripts/find_python39.sh
+$(PHYRE_VENV)/.installed: scripts/find_python39.sh constraints-phyre.txt
 	test -x $(PHYRE_VENV)/bin/python || "$$(bash scripts/find_python39.sh)" -m venv $(PHYRE_VENV)
 	$(PHYRE_VENV)/bin/pip install -q --upgrade pip
-	$(PHYRE_VENV)/bin/pip install -q phyre==0.2.2
+	$(PHYRE_VENV)/bin/pip install -q -c constraints-phyre.txt phyre==0.2.2
 	touch $@
 
 test: setup
