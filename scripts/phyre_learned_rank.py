@@ -28,81 +28,82 @@ from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority  # noqa: E
 from nff_vision.planning.protocol import attempts_in_order, is_solved  # noqa: E402
 
 
-def load(dirs):
+def load(dirs: list[str]) -> list[tuple[str, dict]]:
+    """(task, study record) of every task of the study directories, those without a valid candidate too."""
     out = []
     for d in dirs:
-        for f in sorted(Path(d).glob("*.npz")):
-            out.append((f.stem.replace("-", ":"), dict(np.load(f))))  # a task with no valid candidate too
+        files = sorted(Path(d).glob("*.npz"))
+        if not files:
+            raise SystemExit(f"{d} holds no study files (*.npz); run scripts/phyre_rank_study.py --out {d} first")
+        for f in files:
+            try:
+                out.append((f.stem.replace("-", ":"), dict(np.load(f))))
+            except (OSError, ValueError) as e:
+                raise SystemExit(f"study file {f} is corrupt ({type(e).__name__}: {e}); delete it and rerun "
+                                 "the study to redo that task") from None
     return out
 
 
-def feats(z, use_clf=True, use_action=False):
+def feats(z: dict, use_clf: bool = True) -> np.ndarray:
+    """``[V, F]`` features of a study task's candidates (see the module docstring)."""
     gap, fin = z["gap"], z["finite"]
-    g = np.nan_to_num(gap, nan=50, posinf=50, neginf=50)
-    g = np.clip(g, 0, 50) / 50
+    T = gap.shape[1]
+    g = np.clip(np.nan_to_num(gap, nan=50, posinf=50, neginf=50), 0, 50) / 50
     touch = (gap <= TOLERANCE_PX) & fin[:, None]
-    run = np.zeros(len(gap)); cur = np.zeros(len(gap))
-    for t in range(touch.shape[1]):
+    run, cur = np.zeros(len(gap)), np.zeros(len(gap))
+    for t in range(T):  # longest run of touching frames
         cur = np.where(touch[:, t], cur + 1, 0)
         run = np.maximum(run, cur)
-    first = np.where(touch.any(1), touch.argmax(1), touch.shape[1]) / touch.shape[1]
+    first = np.where(touch.any(1), touch.argmax(1), T) / T
     prio = np.where(fin, goal_priority(gap), -1e9)
-    cols = [g, touch.sum(1)[:, None] / 17, run[:, None] / 17, first[:, None], touch[:, -1:].astype(float),
+    cols = [g, touch.sum(1)[:, None] / T, run[:, None] / T, first[:, None], touch[:, -1:].astype(float),
             g.min(1, keepdims=True), percentile(prio)[:, None], fin[:, None].astype(float)]
     if use_clf:
         c = np.where(np.isfinite(z["score_classifier"]), z["score_classifier"], 0.0)
         cols += [c[:, None], percentile(c)[:, None]]
-    if use_action:
-        cols.append(z["actions"][:, 2:3])
     return np.concatenate(cols, 1).astype(np.float32)
 
 
-def fit(X, y, hidden, epochs=400, seed=0):
+def fit(Xs: list[np.ndarray], ys: list[np.ndarray], hidden: int, listwise: bool, seed: int = 0):
+    """A scorer fitted on tasks' features ``Xs`` and labels ``ys``: class-weighted BCE per candidate, or with
+    ``listwise`` the log-probability of each task's solving candidates under a softmax over its candidates."""
     torch.manual_seed(seed)
-    X, y = torch.from_numpy(X), torch.from_numpy(y.astype(np.float32))
+    X = torch.from_numpy(np.concatenate(Xs))
     mu, sd = X.mean(0), X.std(0) + 1e-6
     net = (torch.nn.Linear(X.shape[1], 1) if not hidden else
            torch.nn.Sequential(torch.nn.Linear(X.shape[1], hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, 1)))
     opt = torch.optim.Adam(net.parameters(), lr=1e-2, weight_decay=1e-4)
-    pw = ((1 - y.mean()) / y.mean().clamp(min=1e-3)).detach()
+    score = lambda Z: net((Z - mu) / sd).squeeze(1)  # noqa: E731
+    if listwise:
+        tasks = [(torch.from_numpy(x), torch.from_numpy(y)) for x, y in zip(Xs, ys) if y.any()]
+        def loss_fn():
+            return -sum(torch.logsumexp(torch.log_softmax(score(x), 0)[y], 0) for x, y in tasks) / len(tasks)
+        epochs = 300
+    else:
+        y = torch.from_numpy(np.concatenate(ys).astype(np.float32))
+        pw = ((1 - y.mean()) / y.mean().clamp(min=1e-3)).detach()
+        def loss_fn():
+            return torch.nn.functional.binary_cross_entropy_with_logits(score(X), y, pos_weight=pw)
+        epochs = 400
     for _ in range(epochs):
         opt.zero_grad()
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(net((X - mu) / sd).squeeze(1), y, pos_weight=pw)
-        loss.backward()
+        loss_fn().backward()
         opt.step()
-    return lambda Z: net((torch.from_numpy(Z) - mu) / sd).squeeze(1).detach().numpy()
+    return lambda Z: score(torch.from_numpy(Z)).detach().numpy()
 
 
-def score_orders(items, pred):
+def score_orders(items: list, pred: list[np.ndarray]) -> dict[str, float]:
+    """AUCCESS of the touching rule and of the learned scores ``pred``, best-first and spread 1.0."""
     res = {}
     for name in ("touching", "touching, spread 1", "learned", "learned, spread 1"):
         logs = []
         for (task, z), p in zip(items, pred):
-            prio = np.where(z["finite"], goal_priority(z["gap"]), -np.inf)
-            s = prio if name.startswith("touching") else p
-            order = plan.spread_order(s, plan.outcome_summary(z["gap"]), 1.0) if "spread" in name else plan.best_first(s)
+            s = np.where(z["finite"], goal_priority(z["gap"]), -np.inf) if name.startswith("touching") else p
+            order = (plan.spread_order(s, plan.outcome_summary(z["gap"]), 1.0) if "spread" in name
+                     else plan.best_first(s))
             logs.append(attempts_in_order(z["status"][order].tolist()))
         res[name] = auccess([t for t, _ in items], logs)[0]
     return res
-
-
-def fit_listwise(Xs, ys, hidden, epochs=300, seed=0):
-    torch.manual_seed(seed)
-    Xall = torch.from_numpy(np.concatenate(Xs))
-    mu, sd = Xall.mean(0), Xall.std(0) + 1e-6
-    net = (torch.nn.Linear(Xall.shape[1], 1) if not hidden else
-           torch.nn.Sequential(torch.nn.Linear(Xall.shape[1], hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, 1)))
-    opt = torch.optim.Adam(net.parameters(), lr=1e-2, weight_decay=1e-4)
-    data = [((torch.from_numpy(x) - mu) / sd, torch.from_numpy(y)) for x, y in zip(Xs, ys) if y.any()]
-    for _ in range(epochs):
-        opt.zero_grad()
-        loss = 0
-        for x, y in data:
-            lp = torch.log_softmax(net(x).squeeze(1), 0)
-            loss = loss - torch.logsumexp(lp[y], 0)
-        (loss / len(data)).backward()
-        opt.step()
-    return lambda Z: net((torch.from_numpy(Z) - mu) / sd).squeeze(1).detach().numpy()
 
 
 def main():
@@ -119,8 +120,7 @@ def main():
     pred = [None] * len(items)
     for tp in sorted(set(tmpl)):
         tr = [i for i in range(len(items)) if tmpl[i] != tp]
-        f = (fit_listwise([F[i] for i in tr], [Y[i] for i in tr], a.hidden) if a.listwise else
-             fit(np.concatenate([F[i] for i in tr]), np.concatenate([Y[i] for i in tr]), a.hidden))
+        f = fit([F[i] for i in tr], [Y[i] for i in tr], a.hidden, a.listwise)
         for i in np.flatnonzero(tmpl == tp):
             pred[i] = f(F[i])
     print(len(items), "tasks (leave-one-template-out):", {k: round(v, 2) for k, v in score_orders(items, pred).items()})
