@@ -64,6 +64,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="after a failed attempt, pass over candidates whose predicted goal-gap series lies within "
                          "this distance of it (plan.spread_order; 1.0 ~ 12 px in every frame; default 1.0); "
                          "0 = plain best-first (plans before 2026-12-18)")
+    pl.add_argument("--refine", type=int, default=0,
+                    help="refine the NFF on the task's failed attempts after each of the first N failures and "
+                         "re-rank the rest (PHYRE's online setting; not in the paper); default 0 = off")
+    pl.add_argument("--refine-steps", type=int, default=None, help="fine-tuning steps per refinement (default 20)")
+    pl.add_argument("--refine-lr", type=float, default=None, help="their learning rate (default 3e-4)")
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_plan)
 
@@ -155,7 +160,9 @@ def _plan(args: argparse.Namespace) -> None:
     if not args.merge:
         cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
                               tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic,
-                              spread=args.spread)
+                              spread=args.spread, refine=args.refine,
+                              **{k: v for k, v in (("refine_steps", args.refine_steps), ("refine_lr", args.refine_lr))
+                                 if v is not None})
         nff = load_model(args.nff)
         clf = None if args.classifier == "none" else load_model(args.classifier)
         models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}

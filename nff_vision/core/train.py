@@ -307,7 +307,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
             best = min(best, vl)
             history["val_loss"].append((epoch + 1, vl))
             checkpoint(epoch + 1)
-            bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")
+            if progress:
+                bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")
         if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
             with averaged():
                 save_checkpoint(out_dir / "snapshots" / f"epoch_{epoch + 1:05d}.pt", model, epoch=epoch + 1, **extra)

@@ -116,8 +116,64 @@ def test_spread_order_passes_over_near_copies_of_earlier_picks():
     assert plan.spread_order(score, summary, 0.1).tolist() == [0, 2, 3, 1, 4]
     assert plan.spread_order(score, summary, 0.1, picks=2).tolist() == [0, 2, 1, 3, 4]  # then best first
     assert plan.spread_order(score, summary, 0.01).tolist() == [0, 1, 2, 3, 4]  # radius below their distance
+    # an attempt already made (0) counts as an earlier pick of the candidates left
+    assert plan.spread_order(score[1:], summary[1:], 0.1, seen=summary[:1]).tolist() == [1, 2, 0, 3]
     with pytest.raises(ValueError, match="spread=nan"):
         plan.PlanConfig(spread=float("nan"))
+
+
+def test_refined_orders_keep_tried_candidates_in_front_and_stop_at_a_solution():
+    from nff_vision.domains.phyre.plan import refined_orders
+
+    solved, calls = {3}, []
+
+    def attempt(c):
+        return None if c in solved else f"rollout of {c}"
+
+    def rescore(observed, r):  # the refined model believes in the candidates after the last failure
+        calls.append(list(observed))
+        last = int(observed[-1].split()[-1])
+        return -np.abs(np.arange(5) - last - 1.5), np.eye(5)
+
+    orders = list(refined_orders([0, 1, 2, 4, 3], attempt, rescore, refinements=5, spread=0.5))
+    # 0 fails -> refined on it, 1 and 2 rank first; 1 fails -> 2 and 3 first; 2 fails -> 3 and 4; 3 solves,
+    # so no fourth refinement
+    assert orders == [[0, 1, 2, 4, 3], [0, 1, 2, 3, 4], [0, 1, 2, 3, 4], [0, 1, 2, 3, 4]]
+    assert calls == [["rollout of 0"], ["rollout of 0", "rollout of 1"],
+                     ["rollout of 0", "rollout of 1", "rollout of 2"]]
+    assert list(refined_orders([3, 0], attempt, rescore, 3, 0.5)) == [[3, 0]]  # solved at once: no refinement
+
+
+def test_refining_on_an_observed_failure_lowers_the_error_on_it(small, worker):
+    """The rollout a failed attempt shows is the simulator's (it replays the stored one exactly); a few
+    fine-tuning steps on it lower the shipped NFF's 1-s error on that rollout, and leave the NFF as it was."""
+    from nff_vision.core.data import segments
+    from nff_vision.core.train import TrainConfig, segment_loss
+    from nff_vision.domains.phyre.refine import RefineConfig, observed_shard, refine
+
+    shard = small.shard(0)
+    k = int(np.flatnonzero(shard.statuses < 0)[0])
+    handle, _, _ = worker.init([shard.task])
+    seen = observed_shard(worker, handle, shard.task, shard.actions[k], shard.features.shape[1])
+    assert seen.statuses.tolist() == [-1]
+    np.testing.assert_array_equal(seen.poses[0], shard.poses[k])
+    np.testing.assert_array_equal(seen.images[0], shard.images[k])
+    nff = load_model("models/phyre/nff.pt")
+    before = {n: p.clone() for n, p in nff.state_dict().items()}
+    tuned = refine(nff, [seen], RefineConfig(steps=10, lr=3e-4))
+
+    def loss(model) -> float:
+        traj, bank, _ = states_from_shards([seen], 1.0)
+        model.attach(bank.build())
+        with torch.no_grad():
+            return float(segment_loss(model, segments(traj, 2), TrainConfig(robust_scale=0.01, velocity_weight=1.0)))
+
+    assert loss(tuned) < 0.7 * loss(nff)
+    assert all(torch.equal(before[n], p) for n, p in nff.state_dict().items())
+    with pytest.raises(ValueError, match="is invalid"):
+        observed_shard(worker, handle, shard.task, np.array([0.5, 0.0, 0.0]), 17)  # a ball through the floor
+    with pytest.raises(ValueError, match="steps=0"):
+        RefineConfig(steps=0)
 
 
 def test_goal_gap_is_the_distance_between_the_moved_masks(small):
@@ -278,3 +334,24 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
     assert plan.run(tmp_path / "o", None, None, legacy, progress=False, models=meta["models"]) == meta["tasks"]
     with pytest.raises(ValueError, match="shard 2/2"):
         plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)
+
+
+def test_refining_plan_starts_as_the_fixed_one_and_refines_only_after_failures(planned, worker, tmp_path):
+    root, cfg = planned
+    nff = load_model("models/phyre/nff.pt")
+    plan.run(tmp_path / "refined", nff, None, dataclasses.replace(cfg, refine=2, refine_steps=5), progress=False)
+    res = plan.merge(tmp_path / "refined", worker)
+    assert res["analytic"]["auccess"] == pytest.approx(res["analytic"]["auccess_phyre"], abs=1e-9)
+    for f in sorted((root / "whole" / "tasks").glob("*.json")):
+        fixed, refined = json.loads(f.read_text()), json.loads((tmp_path / "refined" / "tasks" / f.name).read_text())
+        a, b = fixed["attempts"]["analytic"], refined["attempts"]["analytic"]
+        assert b[0] == a[0] and 0 not in b and len(b) <= 100 and all(s < 1 for s in b[:-1])
+        assert refined["attempts"]["random"] == fixed["attempts"]["random"]
+        # one refinement per failed attempt, at most two
+        assert len(refined["refine_wall_s"]["analytic"]) == min(2, len(b) - (b[-1] == 1))
+        if a == [1]:
+            assert b == [1]
+    with pytest.raises(ValueError, match="another config"):  # a refined plan resumes only as one
+        plan.run(tmp_path / "refined", nff, None, cfg, progress=False)
+    with pytest.raises(ValueError, match="refine=-1"):
+        plan.PlanConfig(refine=-1)

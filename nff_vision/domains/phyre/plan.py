@@ -6,7 +6,8 @@ placed on the initial scene (phyre's own validity checks; invalid ones are dropp
 predicts all their rollouts in batches, and each scorer ranks them — the analytic goal scorer
 (``goal.py``), the rollout classifier applied to the predicted rollouts, and, as the baseline, a
 random order of the same valid candidates. Each ranking is submitted to the real simulator until the task
-is solved or ``MAX_TEST_ATTEMPTS`` valid attempts are used, as ``phyre.Evaluator`` counts them.
+is solved or ``MAX_TEST_ATTEMPTS`` valid attempts are used, as ``phyre.Evaluator`` counts them. With
+``refine``, the NFF is refined on the task's failed attempts and the rest re-ranked (``refined_orders``).
 
 One JSON file per task (written atomically) makes a run resumable and shardable: ``shard=(i, n)`` takes
 every n-th task from the i-th, and ``merge`` computes AUCCESS from whatever files exist.
@@ -17,6 +18,7 @@ import dataclasses
 import json
 import os
 import time
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +27,10 @@ import torch
 from ...config import config_diff
 from ...core.checkpoint import same_model
 from ...io import write_json
-from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order
+from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
 from .api import predict_states
 from .goal import ANALYTIC_ORDERS, goal_gap
+from .refine import RefineConfig, observed_shard, refine
 from .states import BankBuilder, candidate_states
 
 FRAMES = 17  # 1 s apart, phyre's full 1000-step simulation at stride 60
@@ -49,6 +52,11 @@ class PlanConfig:
     # distance of the failed one's go behind all others (``spread_order``); 0 = plain best-first. Not in
     # the paper; 1.0 since 2026-12-18 (docs/RESULTS.md, "spreading the ranking").
     spread: float = 1.0
+    # refine the NFF on the task's failed attempts after each of the first ``refine`` failures and re-rank
+    # the rest (``refined_orders``; PHYRE's online setting, not in the paper); 0 = off
+    refine: int = 0
+    refine_steps: int = RefineConfig.steps  # fine-tuning steps per refinement
+    refine_lr: float = RefineConfig.lr
 
     def __post_init__(self) -> None:
         if not 1 <= self.candidates <= 100_000:
@@ -57,9 +65,15 @@ class PlanConfig:
             raise ValueError(f"analytic={self.analytic!r}: choose one of {sorted(ANALYTIC_ORDERS)}")
         if not self.spread >= 0:  # NaN too
             raise ValueError(f"spread={self.spread}: need a distance >= 0 (0 = off)")
+        if not 0 <= self.refine < MAX_TEST_ATTEMPTS:
+            raise ValueError(f"refine={self.refine}: refinements per task must lie in [0, {MAX_TEST_ATTEMPTS})")
+        self.refine_config()  # checks steps and lr
         if self.tasks_per_template < 0 or self.batch < 1:
             raise ValueError(f"tasks_per_template={self.tasks_per_template} must be >= 0 (0 = all) and "
                              f"batch={self.batch} >= 1")
+
+    def refine_config(self) -> RefineConfig:
+        return RefineConfig(steps=self.refine_steps, lr=self.refine_lr)
 
 
 # what plans written before a field of PlanConfig existed were made with, where that is not its default now
@@ -120,18 +134,21 @@ def outcome_summary(gap: np.ndarray) -> np.ndarray:
 
 
 def spread_order(score: np.ndarray, summary: np.ndarray, radius: float,
-                 picks: int = MAX_TEST_ATTEMPTS) -> np.ndarray:
+                 picks: int = MAX_TEST_ATTEMPTS, seen: np.ndarray | None = None) -> np.ndarray:
     """Best first, but every candidate within ``radius`` (Euclidean, in ``summary`` ``[V, D]``) of an
     earlier pick is passed over while another is left: the first ``picks`` positions go to the candidates
     with the fewest earlier picks near them, best ``score`` ``[V]`` first among those; the rest follow
     best-first. An attempt is only made after every earlier one failed, so this fixed order is what
-    skipping near-copies of failed attempts would submit (soft non-maximum suppression)."""
+    skipping near-copies of failed attempts would submit (soft non-maximum suppression). ``seen`` ``[S, D]``:
+    summaries of attempts already made, which count as earlier picks."""
     score = np.asarray(score, np.float64)
     order = best_first(score)
     if radius <= 0 or len(score) < 2:
         return order
     summary = np.asarray(summary, np.float64).reshape(len(score), -1)
     near = np.zeros(len(score), np.int64)
+    for s in np.asarray(seen if seen is not None else [], np.float64).reshape(-1, summary.shape[1]):
+        near += ((summary - s) ** 2).sum(1) <= radius ** 2
     rank = np.empty(len(score), np.int64)
     rank[order] = np.arange(len(score))  # best-first position of each candidate
     free = np.ones(len(score), bool)
@@ -163,6 +180,72 @@ def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
     return attempts_in_order(statuses())
 
 
+# ``rescore(observed, r)``: the candidates' score ``[V]`` and outcome summary ``[V, D]`` (``outcome_summary``)
+# from a model refined on the ``observed`` rollouts (refinement ``r``, 0-based)
+Rescore = Callable[[list, int], tuple[np.ndarray, np.ndarray]]
+
+
+def later_order(score: np.ndarray, summary: np.ndarray, tried: Sequence[int], radius: float) -> list[int]:
+    """``tried`` in order, then the other candidates ``spread_order``-ed with ``tried`` as earlier picks."""
+    tried = list(tried)
+    rest = np.setdiff1d(np.arange(len(score)), tried)
+    seen = np.asarray(summary)[tried] if tried else None
+    return tried + rest[spread_order(np.asarray(score)[rest], np.asarray(summary)[rest], radius, seen=seen)].tolist()
+
+
+def refined_orders(first: Sequence[int], attempt: Callable[[int], object | None], rescore: Rescore,
+                   refinements: int, spread: float) -> Iterator[list[int]]:
+    """The submission order of a task's V candidates after 0, 1, ..., ``refinements`` refinements.
+
+    ``first`` is the unrefined order. ``attempt(c)`` submits candidate ``c`` to the real simulator and returns
+    its observed rollout if it failed, None if it solved. After each failure the candidates are re-scored by
+    ``rescore`` from a model refined on every failed rollout so far; the candidates tried stay in front, in the
+    order they were tried, so each order yielded is exactly what a planner refining at most that many times
+    submits. Stops early once an attempt solves (or the attempts run out): the last order yielded then
+    holds for every later refinement count too."""
+    order, tried, observed = list(first), [], []
+    yield order
+    for r in range(refinements):
+        if len(tried) == len(order):
+            return
+        c = next(x for x in order if x not in tried)
+        tried.append(c)
+        seen = attempt(c)
+        if seen is None or len(tried) >= MAX_TEST_ATTEMPTS:
+            return
+        observed.append(seen)
+        score, summary = rescore(observed, r)
+        order = later_order(score, summary, tried, spread)
+        yield order
+
+
+def submit_refining(worker, handle: int, scene, nff, classifier, task_id: str, p: dict, scorer: str,
+                    first: np.ndarray, cfg: PlanConfig) -> tuple[list[int], list[float]]:
+    """Submits a scorer's ranking of ``p``'s valid candidates, refining the NFF on the failed attempts
+    (``cfg.refine`` times at most) and re-ranking the rest by that scorer on the refined model's rollouts.
+    Returns the attempts' statuses and each refinement's wall time (fine-tune and re-score)."""
+    idx, statuses, wall = p["index"], [], []
+    rcfg = cfg.refine_config()
+
+    def attempt(c: int):
+        seen = observed_shard(worker, handle, task_id, scene.actions[idx[c]], FRAMES)
+        statuses.append(int(seen.statuses[0]))
+        return None if is_solved(statuses[-1]) else seen
+
+    def rescore(observed, r):
+        t0 = time.perf_counter()
+        q = predicted_scores(refine(nff, observed, rcfg, seed=r), classifier if scorer == "classifier" else None,
+                             scene, task_id, cfg.batch, cfg.analytic)
+        if not np.array_equal(q["index"], idx):
+            raise RuntimeError(f"task {task_id}: candidate validity changed between two placements")
+        wall.append(time.perf_counter() - t0)
+        return q[f"score_{scorer}"], outcome_summary(q["gap"])
+
+    *_, order = refined_orders(first, attempt, rescore, cfg.refine, cfg.spread)
+    rest = [] if is_solved(statuses[-1]) else submit(worker, handle, 0, scene.actions[idx[order[len(statuses):]]])
+    return (statuses + rest)[:MAX_TEST_ATTEMPTS], wall
+
+
 def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: PlanConfig) -> dict:
     """Plans one task with every scorer and the random baseline; returns its record (see ``merge``)."""
     t0 = time.perf_counter()
@@ -173,13 +256,18 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     idx, nonfinite = p["index"], int((~p["finite"]).sum())
     scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
     t_score = time.perf_counter() - t0 - t_place
-    orders = {"random": idx[random_order(cfg.seed, task_id, len(idx))]}
     summary = outcome_summary(p["gap"])
+    attempts = {"random": submit(worker, handle, 0, scene.actions[idx[random_order(cfg.seed, task_id, len(idx))]])}
+    refine_wall = {}
     for name, s in scores.items():
-        orders[name] = idx[spread_order(s, summary, cfg.spread)]
-    attempts = {name: submit(worker, handle, 0, scene.actions[o]) for name, o in orders.items()}
+        first = spread_order(s, summary, cfg.spread)
+        if cfg.refine and len(idx):
+            attempts[name], refine_wall[name] = submit_refining(worker, handle, scene, nff, classifier, task_id, p,
+                                                                name, first, cfg)
+        else:
+            attempts[name] = submit(worker, handle, 0, scene.actions[idx[first]])
     return {"task": task_id, "candidates": int(len(scene.actions)), "valid": int(len(idx)), "attempts": attempts,
-            "nonfinite_rollouts": nonfinite,
+            "nonfinite_rollouts": nonfinite, **({"refine_wall_s": refine_wall} if cfg.refine else {}),
             "top_scores": {k: [float(x) for x in np.sort(v)[::-1][:5]] for k, v in scores.items()},
             "wall_s": {"place": t_place, "score": t_score, "total": time.perf_counter() - t0}}
 
