@@ -11,8 +11,9 @@ on it, and after each of the first ``--refinements`` failed attempts it asks the
 attempt's rollout, fine-tunes a copy of the NFF on the task's failed rollouts so far (``refine.refine``)
 and re-ranks the candidates not yet tried from the refined model's rollouts; earlier attempts count as
 spread picks (``--combine ensemble``: by the mean rank under the base and every refined model so far, so
-that one fine-tune's noise counts less). The order after r refinements is exactly what a planner refining at most r times submits,
-so one run gives AUCCESS for every r up to ``--refinements`` (r = 0 repeats the study's own order).
+that one fine-tune's noise counts less). The order after r refinements is exactly what a planner refining
+at most r times submits, so one run gives AUCCESS for every r up to ``--refinements`` (r = 0 repeats the
+study's own order).
 One JSON per task, written atomically: the run resumes and shards.
 
 ``--prediction DATA`` asks the simpler question first, on a dataset of test tasks (10 real rollouts each):
@@ -32,6 +33,7 @@ import numpy as np
 from nff_vision.domains.phyre import plan
 from nff_vision.io import write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+from phyre_rank_study import percentile  # noqa: E402 - the script next to this one
 
 
 def refine_config(args):
@@ -39,13 +41,6 @@ def refine_config(args):
 
     given = {k: getattr(args, k) for k in ("steps", "lr", "segment") if getattr(args, k) is not None}
     return RefineConfig(**given)
-
-
-def percentile(score: np.ndarray) -> np.ndarray:
-    """Each score's rank within the task in [0, 1] (1 = best; ties and -inf by cache order)."""
-    r = np.empty(len(score))
-    r[plan.best_first(score)] = np.linspace(1, 0, len(score)) if len(score) > 1 else 1.0
-    return r
 
 
 def study_task(worker, nff, cache: np.ndarray, task: str, d: dict, args, rcfg) -> dict:
