@@ -110,17 +110,24 @@ def report(args) -> None:
     if not recs:
         raise SystemExit(f"{args.out}: no task records")
     R = json.loads((Path(args.out) / "refine.json").read_text())["refinements"]
-    tasks = [r["task"] for r in recs]
     walls = [x for r in recs for x in r["refine_wall_s"]]
     print(f"{len(recs)} tasks; {len(walls)} refinements, {np.mean(walls) if walls else 0:.1f} s each "
           "(fine-tune and re-score)")
-    for k in range(R + 1):
-        ev = Evaluator(tasks)
-        for j, r in enumerate(recs):
+    def evaluator(rs: list[dict], k: int) -> Evaluator:  # the attempts of at most k refinements
+        ev = Evaluator([r["task"] for r in rs])
+        for j, r in enumerate(rs):
             for s in r["attempts"][min(k, len(r["attempts"]) - 1)]:
                 ev.maybe_log_attempt(j, s)
+        return ev
+
+    for k in range(R + 1):
+        ev = evaluator(recs, k)
         print(f"at most {k} refinements: AUCCESS {100 * ev.get_auccess():.2f}, solved at 1st "
               f"{100 * ev.solved_within(1):.0f} %, within 100 {100 * ev.solved_within(MAX_TEST_ATTEMPTS):.0f} %")
+    for t in sorted({r["task"].split(":")[0] for r in recs}):
+        rs = [r for r in recs if r["task"].startswith(t + ":")]
+        print(f"template {t} ({len(rs)} tasks), AUCCESS for r = 0..{R}: "
+              + " / ".join(f"{100 * evaluator(rs, k).get_auccess():.1f}" for k in range(R + 1)))
 
 
 def prediction(args) -> None:
