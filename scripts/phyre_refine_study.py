@@ -33,7 +33,7 @@ import numpy as np
 from nff_vision.domains.phyre import plan
 from nff_vision.io import write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
-from phyre_rank_study import percentile  # noqa: E402 - the script next to this one
+from phyre_rank_study import percentile  # the script beside this one (scripts/ is on sys.path)
 
 
 def refine_config(args):
