@@ -220,7 +220,9 @@ def card(ev, args, ck, rss_t) -> str:
         f"{fmt(ev['within_static'], 'rmse')} / {fmt(ev['cross_static'], 'rmse')}; {c.get('diverged', 0)} cross plays diverged "
         "and are left out of both (see docs/RESULTS.md)"
         + (f"; the whole rollout gets the play's outcome right on {w['outcome_accuracy']:.0%} of within and "
-           f"{c['outcome_accuracy']:.0%} of cross plays" if "outcome_accuracy" in c else "") + ".",
+           f"{c['outcome_accuracy']:.0%} of cross plays" if "outcome_accuracy" in c else "")
+        + (f"; counted as the official code counts (x, y and θ/10 clipped to [0, 1], every play; `api.official_metrics`), "
+           f"within {fmt(w['official'], 'rmse')}, cross {fmt(c['official'], 'rmse')}" if "official" in c else "") + ".",
         *([] if args.plan_ckpt == args.ckpt else [
             f"- **Planning** (Table A5 in docs/RESULTS.md) was run with `{args.plan_ckpt}`, an earlier checkpoint "
             "(its records name it by sha256), not with this one."]),

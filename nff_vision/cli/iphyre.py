@@ -76,7 +76,10 @@ def _evaluate(a: argparse.Namespace) -> None:
 
     integrator = integrator_option(a)
     model = a.ckpt if integrator is None else load_model(a.ckpt, integrator=integrator)
-    report(evaluate(model, a.data, tuple(a.splits.split(","))), a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
+    res = evaluate(model, a.data, tuple(a.splits.split(",")))
+    report(res, a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
+    print("counted as the official code counts (x, y, θ/10 clipped to [0, 1], every play; api.official_metrics):")
+    report({k: v["official"] for k, v in res.items() if "official" in v}, None, ("rmse", "pce", "r"))
 
 
 def _plan(a: argparse.Namespace) -> None:

@@ -127,6 +127,44 @@ def metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
     return res
 
 
+def official_metrics(pred: torch.Tensor, traj: Trajectories) -> dict[str, Any]:
+    """RMSE, PCE and R counted as the official NFF code counts them (../shared/notes/official_nff.md), so that
+    our rollouts can stand beside the paper's Table 1 on its own terms; ``metrics`` is our count of record.
+
+    The official count differs from ours in four ways, each kept here:
+    - entries are ``[x, y, θ/10]`` per object and frame (our ``q`` is that already), balls' angle held at 0;
+    - predicted and true entries are clipped to [0, 1] first, so a ball falling off the canvas, or a rollout
+      running away, costs at most one canvas, and a negative angle counts as 0;
+    - moving objects over each play's recorded frames, every entry (three per object and frame) in the
+      denominator, so the angle channel dilutes the centres' error;
+    - R is taken over all ``[T, N, 3]`` entries with the masked ones set to 0 in both, divided by the count of
+      unmasked ones (the defect noted there; it lifts R towards 1).
+    No play is left out for diverging (clipping bounds every finite entry); NaN plays are counted in ``nan``.
+    ``pred`` ``[S, T, N, 3]``; returns mean, SEM and median over plays of each metric, ``n`` and ``nan``.
+    """
+    keep = ~torch.isnan(pred).flatten(1).any(1)
+    pred, traj = pred[keep].double(), traj.select(keep)
+    S, T, N, _ = pred.shape
+    frames = torch.arange(T)[None, :] < traj.length[:, None]  # [S, T]
+    m = (frames[:, :, None] & (dynamic_only(traj).valid[:, None, :])).double()[..., None]  # [S, T, N, 1]
+    ball = (traj.ctx["ball"] > 0.5)[:, None, :]  # [S, 1, N]
+
+    def entries(q: torch.Tensor) -> torch.Tensor:
+        q = torch.cat([q[..., :2], torch.where(ball, 0.0, q[..., 2])[..., None]], -1)
+        return q.clamp(0.0, 1.0) * m  # [S, T, N, 3]
+
+    p, t = entries(pred), entries(traj.q.double())
+    count = m.sum((1, 2, 3)) * 3
+    rmse = ((p - t) ** 2).sum((1, 2, 3)).div(count).sqrt()
+    dm = m[:, 1:]
+    pce = ((p[:, 1:] - p[:, :-1]) - (t[:, 1:] - t[:, :-1])).abs().mul(dm).sum((1, 2, 3)) / (dm.sum((1, 2, 3)) * 3)
+    dp = p - (p.sum((1, 2, 3)) / count)[:, None, None, None]
+    dt = t - (t.sum((1, 2, 3)) / count)[:, None, None, None]
+    cov, vp, vt = ((dp * dt).sum((1, 2, 3)), (dp ** 2).sum((1, 2, 3)), (dt ** 2).sum((1, 2, 3)))
+    r = (cov / count / ((vp / count).sqrt() * (vt / count).sqrt() + 1e-8)).clamp(-1.0, 1.0)
+    return {**summarize({"rmse": rmse, "pce": pce, "r": r}), "nan": int((~keep).sum())}
+
+
 def per_game(rmse: list[float], games: list[str]) -> dict[str, dict[str, float]]:
     """Per game: its plays' mean and median RMSE, their number, and its share of the summed RMSE (where the
     split's mean error comes from), the worst share first."""
@@ -138,6 +176,11 @@ def per_game(rmse: list[float], games: list[str]) -> dict[str, dict[str, float]]
     return dict(sorted(out.items(), key=lambda kv: -kv[1]["share"]))
 
 
+def constant_velocity(traj: Trajectories) -> torch.Tensor:
+    """``[S, T, N, 3]`` every object carried on at its frame-0 velocity (plays start at rest: nothing moves)."""
+    return traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
+
+
 def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
              splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True) -> dict[str, dict[str, Any]]:
     """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
@@ -147,6 +190,7 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
     Plays whose rollout diverged (NaN, inf, or a centre ``FAR`` canvas widths off) are counted and named
     (``diverged``, ``diverged_plays``) and left out of both rows, so that the two rows cover the same plays.
     Each NFF row also has every kept play's RMSE (``rmse_per_play``) and their summary per game (``per_game``).
+    Every row's ``official`` is ``official_metrics`` over all plays, diverged ones included.
     """
     from ...core.checkpoint import load_model
 
@@ -161,6 +205,8 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         t0 = time.perf_counter()
         pred = rollout(model, traj)
         wall = time.perf_counter() - t0
+        official = official_metrics(pred, traj)  # every play: the official count leaves none out
+        official_still = official_metrics(constant_velocity(traj), traj) if baseline else None
         finite = stayed(pred, traj.length)
         if not finite.any():
             raise FloatingPointError(f"{path}: every rollout of the model diverged (NaN, inf or {FAR} canvases off)")
@@ -171,8 +217,9 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         games = [g for g, keep in zip(arrays["game"], finite.tolist()) if keep]
         res = metrics(pred, traj)
         out[split] = {**res, **outcome(pred, traj, success), "rollout_s": wall, "diverged": len(diverged),
-                      "diverged_plays": diverged, "per_game": per_game(res["rmse_per_play"], games)}
+                      "diverged_plays": diverged, "per_game": per_game(res["rmse_per_play"], games),
+                      "official": official}
         if baseline:
-            still = traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
-            out[f"{split}_static"] = {**metrics(still, traj), **outcome(still, traj, success)}
+            still = constant_velocity(traj)
+            out[f"{split}_static"] = {**metrics(still, traj), **outcome(still, traj, success), "official": official_still}
     return out
