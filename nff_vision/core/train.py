@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import math
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Callable
 
@@ -100,6 +101,21 @@ def masked_mse(pred: torch.Tensor, true: torch.Tensor, valid: torch.Tensor, per_
 def robust_mean(err: torch.Tensor, scale: float) -> torch.Tensor:
     """Mean of ``scale * log(1 + err / scale)`` over per-segment errors ``[B]`` (Cauchy loss; see TrainConfig)."""
     return (scale * torch.log1p(err / scale)).mean()
+
+
+def native_bf16_cpu() -> bool:
+    """Whether this CPU computes bf16 matmuls natively (AVX-512 BF16 or AMX); elsewhere torch emulates them."""
+    probe = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+    return bool(probe()) if probe is not None else True
+
+
+def warn_if_emulated_bf16(cfg: TrainConfig, device: torch.device) -> None:
+    """``autocast_bf16`` on a CPU without native bf16 trains many times slower (an I-PHYRE Interaction Network
+    step: 3.1 s against 0.17 s in fp32 on an AVX2-only AMD EPYC, 2026-12-18): say so, once, before training."""
+    if cfg.autocast_bf16 and device.type == "cpu" and not native_bf16_cpu():
+        warnings.warn(f"train.autocast_bf16 is on, but this CPU ({torch.backends.cpu.get_cpu_capability()}) has no "
+                      "native bf16: matmuls are emulated and training runs many times slower than in fp32; "
+                      "consider train.autocast_bf16=false", RuntimeWarning, stacklevel=3)
 
 
 def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:
@@ -207,6 +223,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     device = next(model.parameters()).device
+    warn_if_emulated_bf16(cfg, device)
     segs = segments(train, cfg.segment, cfg.segment_stride).to(device)
     val_segs = segments(val, cfg.segment, cfg.segment_stride).to(device) if val is not None else None
     steps_per_epoch = math.ceil(len(segs) / cfg.batch_size)

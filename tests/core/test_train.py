@@ -1,4 +1,5 @@
 import math
+import warnings
 
 import pytest
 import torch
@@ -130,3 +131,18 @@ def test_warmup_ramps_linearly_into_the_cosine_schedule():
     assert warm[4:] == pytest.approx(cosine[4:])
     with pytest.raises(ValueError, match="train.warmup_steps must be >= 0"):
         TrainConfig(warmup_steps=-1)
+
+
+def test_bf16_autocast_on_a_cpu_without_native_bf16_warns_before_training(monkeypatch):
+    from nff_vision.core import train as T
+
+    cpu = torch.device("cpu")
+    monkeypatch.setattr(T, "native_bf16_cpu", lambda: False)
+    with pytest.warns(RuntimeWarning, match="autocast_bf16=false"):
+        T.warn_if_emulated_bf16(TrainConfig(autocast_bf16=True), cpu)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        T.warn_if_emulated_bf16(TrainConfig(autocast_bf16=False), cpu)  # fp32: nothing to say
+        monkeypatch.setattr(T, "native_bf16_cpu", lambda: True)
+        T.warn_if_emulated_bf16(TrainConfig(autocast_bf16=True), cpu)  # native bf16: nothing to say
+        T.warn_if_emulated_bf16(TrainConfig(autocast_bf16=True), torch.device("meta"))  # not a CPU
