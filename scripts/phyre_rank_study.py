@@ -26,7 +26,7 @@ import numpy as np
 
 from nff_vision.domains.phyre import plan
 from nff_vision.domains.phyre.api import roc_auc
-from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority, goal_score
+from nff_vision.domains.phyre.goal import TOLERANCE_PX, WINDOW, goal_priority, goal_score
 from nff_vision.io import atomic_path, write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
 
@@ -129,6 +129,10 @@ def rankings(d: dict, seed: int, task: str, variants: bool = True,
     for r in spreads:
         out[f"touching, spread {r}"] = plan.spread_order(prio, summary, r)
         out[f"classifier, spread {r}"] = plan.spread_order(c, summary, r)
+    for tol in (1.0, TOLERANCE_PX, 4.0, 6.0, 8.0):  # the touching rule's own parameters, spread as planned
+        for w in (WINDOW, 6):
+            p = np.where(bad, -np.inf, goal_priority(gap, w, tol))
+            out[f"touching, tolerance {tol:g} px, window {w}, spread 1.0"] = plan.spread_order(p, summary, 1.0)
     for k in (4, 8, 16):
         out[f"touching, mean of {k} neighbours"] = plan.best_first(neighbour_mean(d["actions"], prio, k))
         out[f"classifier, mean of {k} neighbours"] = plan.best_first(neighbour_mean(d["actions"], c, k))
