@@ -15,6 +15,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--data", default=None, help="default: data/nbody, data/generated/iphyre")
     t.add_argument("--config", default=None, help="experiment whose training settings all share "
                    "(default: models/<task>/config.json)")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="train.KEY=VALUE overrides of --config's training settings, which every model shares "
+                        "(e.g. train.autocast_bf16=false)")
     t.add_argument("--only", default="", help="comma-separated entries (default: all); e.g. nff,segno")
     t.add_argument("--minutes", type=float, default=10.0, help="training budget per model")
     t.add_argument("--plan", action="store_true", help="also plan: N-body, each model's Table 3 planner; "
@@ -63,7 +66,7 @@ def _iphyre(a: argparse.Namespace) -> None:
     if a.plan:
         compare.nff_plan_config(a.nff_plan)  # the protocol to repeat must exist before any training
     if not a.render_only:
-        base = api.load_experiment(a.config)
+        base = api.load_experiment(a.config, a.set)
         for name in names:
             if name == "nff":
                 res = compare.run_nff(a.ckpt, a.data, a.results, a.nff_threads)
@@ -88,7 +91,7 @@ def _nbody(a: argparse.Namespace) -> None:
     names = [n for n in a.only.split(",") if n] or list(compare.ENTRIES)
     methods = _methods(a.methods)  # bad input fails before any work
     if not a.render_only:
-        base = api.load_experiment(a.config)
+        base = api.load_experiment(a.config, a.set)
         compare.constant_velocity(a.data, a.results)
         for name in names:
             res = compare.run_entry(name, a.data, a.runs, a.results, base, a.minutes, plan=a.plan,

@@ -36,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--rounds", type=int, default=5)
     pl.add_argument("--trials", type=int, default=20)
     pl.add_argument("--refine-epochs", type=int, default=30)
+    pl.add_argument("--refine-fp32", action="store_true",
+                    help="refine in fp32 (default bf16 matmuls, as the recorded runs; fp32 is far faster on CPUs "
+                         "without native bf16)")
     pl.add_argument("--step-size", type=float, default=0.0, help="integration step of planning rollouts (0 = the model's)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th game from the i-th")
     pl.add_argument("--seed", type=int, default=0)
@@ -87,7 +90,7 @@ def _plan(a: argparse.Namespace) -> None:
     from ..io import write_json
 
     cfg = PlanConfig(candidates=a.candidates, rounds=a.rounds, trials=a.trials, seed=a.seed, games=a.games,
-                     refine_epochs=a.refine_epochs, step_size=a.step_size)
+                     refine_epochs=a.refine_epochs, step_size=a.step_size, refine_bf16=not a.refine_fp32)
     i, n = (int(x) for x in a.shard.split("/"))
     res = run(a.ckpt, a.out, cfg, shard=(i, n))
     print(f"cumulative success over {res['games']} games x {res['trials']} trials")

@@ -113,9 +113,9 @@ def warn_if_emulated_bf16(cfg: TrainConfig, device: torch.device) -> None:
     """``autocast_bf16`` on a CPU without native bf16 trains many times slower (an I-PHYRE Interaction Network
     step: 3.1 s against 0.17 s in fp32 on an AVX2-only AMD EPYC, 2026-12-18): say so, once, before training."""
     if cfg.autocast_bf16 and device.type == "cpu" and not native_bf16_cpu():
-        warnings.warn(f"train.autocast_bf16 is on, but this CPU ({torch.backends.cpu.get_cpu_capability()}) has no "
-                      "native bf16: matmuls are emulated and training runs many times slower than in fp32; "
-                      "consider train.autocast_bf16=false", RuntimeWarning, stacklevel=3)
+        warnings.warn(f"bf16 autocast is on, but this CPU ({torch.backends.cpu.get_cpu_capability()}) has no native "
+                      "bf16: matmuls are emulated and training runs many times slower than in fp32; consider "
+                      "train.autocast_bf16=false (nff iphyre plan: --refine-fp32)", RuntimeWarning, stacklevel=3)
 
 
 def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:

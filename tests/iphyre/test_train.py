@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from nff_vision.config import from_dict
 from nff_vision.core.registry import create_model
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, metrics, rollout, train
@@ -64,6 +65,23 @@ def test_refining_on_an_observed_failure_lowers_its_error(trained):
     after = evaluate_loss(tuned, segs, tc, dynamic_loss)
     assert after < before, (before, after)
     assert torch.isfinite(rollout(tuned, traj)).all()  # and the whole play still rolls out
+
+
+def test_refinement_runs_in_bf16_only_when_asked(trained, monkeypatch):
+    import warnings
+
+    from nff_vision.core import train as T
+    from nff_vision.core.checkpoint import load_model
+
+    monkeypatch.setattr(T, "native_bf16_cpu", lambda: False)  # the warning tells which precision ran
+    model, ep = load_model(trained), play("hinder", [0.0, 0.0, 2.0])
+    with pytest.warns(RuntimeWarning, match="bf16"):
+        P.refine(model, [ep], P.PlanConfig(refine_epochs=1), seed=0)  # the recorded runs' default
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        P.refine(model, [ep], P.PlanConfig(refine_epochs=1, refine_bf16=False), seed=0)
+    old = {k: v for k, v in dataclasses.asdict(P.PlanConfig()).items() if k != "refine_bf16"}
+    assert from_dict(P.PlanConfig, old) == P.PlanConfig()  # records from before the field resume unchanged
 
 
 def test_cumulative_success_is_one_minus_product_of_failures():

@@ -61,7 +61,8 @@ def run_nff(ckpt: str | Path, data_dir: str | Path, results: str | Path, threads
         return read_json(out_json)
     meta = read_checkpoint(ckpt)
     res = {"entry": "nff", "label": label("nff"), "ckpt": str(ckpt), "model": meta["model_name"],
-           **training_record(meta), "threads": threads, "budget_minutes": None, "eval": api.evaluate(ckpt, data_dir)}
+           **training_record(meta), "init": meta.get("train_config", {}).get("init"), "threads": threads,
+           "budget_minutes": None, "eval": api.evaluate(ckpt, data_dir)}
     write_json(out_json, res)
     return res
 
@@ -135,6 +136,11 @@ def _cell(res: dict, k: str) -> str:
     return f"{res[k]:.3f} ± {res[k + '_sem']:.3f}"
 
 
+def _official(res: dict) -> str:
+    o = res.get("official")
+    return f"{o['rmse']:.3f} ± {o['rmse_sem']:.3f} / {o['pce']:.4f} / {o['r']:.4f}" if o else "—"
+
+
 def _rounds(s: dict) -> str:
     rounds = [k for k in s if not k.endswith("_sem")]
     return " | ".join(f"{s[r]:.2f}" + (f" ± {s[r + '_sem']:.2f}" if s[r + "_sem"] is not None else "") for r in rounds)
@@ -144,28 +150,34 @@ def render(results: str | Path, plans: dict[str, dict[str, Any]], cmd: str, mach
     """Markdown of the I-PHYRE comparison from the per-entry JSON under ``results`` and the plan summaries."""
     results = Path(results)
     rows = {n: read_json(results / f"{n}.json") for n in ENTRIES if (results / f"{n}.json").exists()}
-    lines = [f"Produced {date} on {machine} by `{cmd}`. Baselines: the 100 training plays, seed, 6-frame segments, "
-             "batch, optimiser and cosine schedule of the shipped NFF (`models/iphyre/config.json`), for as many "
+    segs = sorted({r["train_config"]["segment"] for r in rows.values() if "train_config" in r})
+    lines = [f"Produced {date} on {machine} by `{cmd}`. Baselines: the 100 training plays, seed, "
+             f"{'/'.join(map(str, segs)) or '?'}-frame segments, "
+             "batch, optimiser and cosine schedule of the NFF's recipe (`models/iphyre/config.json`), for as many "
              f"epochs as their budget buys (timed before training, at most the paper's {PAPER_EPOCHS}); one "
              "transition per 0.1 s frame. The NFF row is the shipped checkpoint (`models/iphyre/nff.pt`).", "",
              "**Prediction (Table 1, I-PHYRE columns)** — centres of moving objects, canvas units, mean ± SEM over "
-             "plays; plays whose rollout diverged are counted and left out of that model's row; paper beside:", "",
-             "| split | model | params | epochs | train min × threads | RMSE | FPE | PCE | R | paper RMSE / FPE / PCE / R |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "plays; plays whose rollout diverged are counted and left out of that model's row; then RMSE / PCE / R "
+             "as the official code counts them (x, y and θ/10 clipped to [0, 1], every play: `api.official_metrics`), "
+             "the count of the paper's numbers beside:", "",
+             "| split | model | params | epochs | train min × threads | RMSE | FPE | PCE | R | "
+             "official count: RMSE / PCE / R | paper RMSE / FPE / PCE / R |",
+             "| --- " * 11 + "|"]
     for split in ("within", "cross"):
         refs = [r["eval"][f"{split}_static"] for r in rows.values() if f"{split}_static" in r["eval"]]
         ref = max(refs, key=lambda x: x["n"]) if refs else None  # every play (a row without diverged ones)
         if ref:
             lines.append(f"| {split} | constant velocity ({ref['n']} plays) | — | — | — | " +
-                         " | ".join(_cell(ref, k) for k in METRICS) + " | — |")
+                         " | ".join(_cell(ref, k) for k in METRICS) + f" | {_official(ref)} | — |")
         for name, r in rows.items():
             ev = r["eval"].get(split)
             if not ev:
                 continue
             gone = f", {ev['diverged']} diverged" if ev.get("diverged") else ""
+            epochs = f"{r['epochs_run']}" + (f" from `{r['init']}`" if r.get("init") else "")
             lines.append(f"| {split} | {r['label']} ({ev['n']} plays{gone}) | {r['parameters'] / 1e3:.0f}k | "
-                         f"{r['epochs_run']} | {r['train_wall_s'] / 60:.1f} × {r['threads']} | " +
-                         " | ".join(_cell(ev, k) for k in METRICS) + " | " +
+                         f"{epochs} | {r['train_wall_s'] / 60:.1f} × {r['threads']} | " +
+                         " | ".join(_cell(ev, k) for k in METRICS) + f" | {_official(ev)} | " +
                          " / ".join(f"{x:g}" for x in PAPER[name][split]) + " |")
     if plans:
         ref = plans.get("nff") or next(iter(plans.values()))

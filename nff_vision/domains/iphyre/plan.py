@@ -54,6 +54,7 @@ class PlanConfig:
     # (RMSE 0.114 -> 0.156), on 31-frame windows cut it to 0.005 (scripts/iphyre_refine_windows.py, 2026-12-13);
     # on the tests' weaker model 31-frame windows made it worse.
     refine_segment: int = 6
+    refine_bf16: bool = True  # bf16 matmuls while refining (the recorded runs); false on CPUs without native bf16
 
     def __post_init__(self) -> None:
         for k in ("candidates", "rounds", "trials", "chunk_frames", "refine_epochs", "refine_segment"):
@@ -133,7 +134,7 @@ def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, see
     traj = to_trajectories(stack(observed))
     segment = max(2, min(cfg.refine_segment, int(traj.length.max())))  # a play may end sooner
     tc = TrainConfig(epochs=cfg.refine_epochs, segment=segment, segment_stride=5, batch_size=150, lr=cfg.refine_lr,
-                     lr_min=cfg.refine_lr / 10, weight_decay=1e-5, autocast_bf16=True, grad_clip=1.0, seed=seed,
+                     lr_min=cfg.refine_lr / 10, weight_decay=1e-5, autocast_bf16=cfg.refine_bf16, grad_clip=1.0, seed=seed,
                      checkpoint_every=cfg.refine_epochs)
     with tempfile.TemporaryDirectory() as tmp:
         fit(tuned, traj, tc, tmp, resume=False, progress=False, loss_fn=dynamic_loss)
