@@ -15,8 +15,7 @@ from nff_vision.io import write_json
 from nff_vision.report import ablation_command, ablation_parser, machine, named_runs, publish
 from nff_vision.runtime import configure
 
-PAPER = {"within": {"NFF": (0.048, 0.001, 0.997), "SlotFormer": (0.067, 0.002, 0.997), "IN": (0.124, 0.004, 0.993)},
-         "cross": {"NFF": (0.131, 0.003, 0.980), "IN": (0.194, 0.005, 0.974), "SlotFormer": (0.206, 0.004, 0.967)}}
+SHORT = {"nff": "NFF", "interaction_network": "IN", "slotformer": "SlotFormer"}  # compare.PAPER's entries
 
 
 def cell(r: dict) -> str:
@@ -39,6 +38,7 @@ def main() -> None:
     ap = ablation_parser(__doc__, "data/generated/iphyre", "out/results/iphyre/official.json")
     args = ap.parse_args()
     from nff_vision.domains.iphyre.api import evaluate
+    from nff_vision.domains.iphyre.compare import PAPER
 
     runs = named_runs(args.run)
     evals = {name: evaluate(ckpt, args.data, baseline=i == 0) for i, (name, ckpt) in enumerate(runs)}
@@ -56,8 +56,9 @@ def main() -> None:
         lines.append(f"| constant velocity (nothing moves) | {split} | {s['rmse']:.3f} ± {s['rmse_sem']:.3f} "
                      f"(the first row's plays) | {cell(s['official'])} ({s['official']['n']} plays) |")
     for split in ("within", "cross"):
-        for model, (rm, pce, r) in PAPER[split].items():
-            lines.append(f"| paper: {model} | {split} | — | {rm} / {pce} / {r} |")
+        for entry, short in SHORT.items():
+            rm, _, pce, r = PAPER[entry][split]
+            lines.append(f"| paper: {short} | {split} | — | {rm:g} / {pce:g} / {r:g} |")
     publish(args.results, "iphyre-official", lines)  # --results "" = print only
 
 
