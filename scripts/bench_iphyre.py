@@ -2,7 +2,9 @@
 object pair through the DeepONet (the official implementation evaluates all pairs and gates the force by
 contact afterwards; here: a contact margin wider than the canvas), the same step under other integrators
 (``--integrators``: the paper's Euler 0.005 s beside the shipped one), the trainer's whole step in one process
-(all threads, one thread) and data-parallel over ``--procs`` processes, and planning rollouts per second.
+(all threads, one thread) and data-parallel over ``--procs`` processes, the same step in the other precision
+(bf16 autocast on or off: emulated bf16 is many times slower on CPUs without it), and planning rollouts per
+second.
 
     .venv/bin/python scripts/bench_iphyre.py [--data data/generated/iphyre] [--json out/bench_iphyre.json]
 
@@ -12,6 +14,7 @@ rate. Ratios compare runs made here, now.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -24,6 +27,7 @@ from nff_vision.core import create_model, segments
 from nff_vision.core.budget import parallel_seconds_per_step, seconds_per_step
 from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.core.integrate import IntegratorConfig
+from nff_vision.core.train import native_bf16_cpu
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import dynamic_loss, load_experiment
 from nff_vision.domains.iphyre.data import load_trajectories
@@ -69,12 +73,16 @@ def main() -> None:
     dense.load_state_dict(ours.state_dict())
     t_ours = step_time(ours, batch, exp.train, a.repeats)
     t_dense = step_time(dense, batch, exp.train, a.repeats)
+    flipped = dataclasses.replace(exp.train, autocast_bf16=not exp.train.autocast_bf16)  # the other precision
+    t_flip = step_time(ours, batch, flipped, a.repeats)
     per_epoch = t_ours * len(segs) / len(batch)
     shipped = exp.model_config["integrator"]
     res = {"integrator": f"{shipped['method']}:{shipped['step_size']:g}", "segments_per_epoch": len(segs),
            "batch": len(batch), "train_step_s": t_ours,
            "train_segments_per_s": len(batch) / t_ours, "all_pairs_step_s": t_dense,
-           "speedup_vs_all_pairs": t_dense / t_ours, "epoch_s": per_epoch, "paper_3000_epochs_h": 3000 * per_epoch / 3600}
+           "speedup_vs_all_pairs": t_dense / t_ours, "epoch_s": per_epoch, "paper_3000_epochs_h": 3000 * per_epoch / 3600,
+           "native_bf16_cpu": native_bf16_cpu(), f"precision_step_s[autocast_bf16={flipped.autocast_bf16}]": t_flip,
+           "other_precision_vs_config": t_flip / t_ours}
     ref = None
     for integ in integrators:  # the same batch and weights, only the integrator differs
         spec = f"{integ.method}:{integ.step_size:g}"
