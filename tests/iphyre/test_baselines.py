@@ -109,3 +109,14 @@ def test_planner_refuses_an_integration_step_for_a_discrete_model(support_data, 
     with pytest.raises(ValueError, match="no integration step to set"):
         P.run(tmp_path / "in.pt", tmp_path / "plan", P.PlanConfig(candidates=4, rounds=1, trials=1, games="support",
                                                                   step_size=0.02), progress=False)
+
+
+def test_bench_table_passes_its_overrides_to_the_shared_training_settings(tmp_path, capsys):
+    from nff_vision.cli.main import main
+
+    args = ["bench", "table", "--task", "iphyre", "--only", "slotformer", "--runs", str(tmp_path / "runs"),
+            "--results", str(tmp_path / "results"), "--doc", str(tmp_path / "RESULTS.md")]
+    assert main([*args, "--set", "train.epoch=3"]) == 2  # a misspelt key fails by name before any training
+    err = capsys.readouterr().err
+    assert "unknown key 'epoch'" in err and "'epochs'" in err
+    assert not (tmp_path / "runs").exists()
