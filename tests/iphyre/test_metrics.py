@@ -2,7 +2,6 @@
 real plays of the pymunk games."""
 import math
 
-import numpy as np
 import pytest
 import torch
 
