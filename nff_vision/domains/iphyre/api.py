@@ -205,21 +205,21 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         t0 = time.perf_counter()
         pred = rollout(model, traj)
         wall = time.perf_counter() - t0
+        still = constant_velocity(traj)
         official = official_metrics(pred, traj)  # every play: the official count leaves none out
-        official_still = official_metrics(constant_velocity(traj), traj) if baseline else None
+        official_still = official_metrics(still, traj) if baseline else None
         finite = stayed(pred, traj.length)
         if not finite.any():
             raise FloatingPointError(f"{path}: every rollout of the model diverged (NaN, inf or {FAR} canvases off)")
         diverged = [f"{g}#{i}" for i, g in enumerate(arrays["game"]) if not finite[i]]
         success = torch.as_tensor(arrays["success"])[finite]
         if diverged:  # reported, and both rows below cover the same finite plays
-            pred, traj = pred[finite], traj.select(finite)
+            pred, still, traj = pred[finite], still[finite], traj.select(finite)
         games = [g for g, keep in zip(arrays["game"], finite.tolist()) if keep]
         res = metrics(pred, traj)
         out[split] = {**res, **outcome(pred, traj, success), "rollout_s": wall, "diverged": len(diverged),
                       "diverged_plays": diverged, "per_game": per_game(res["rmse_per_play"], games),
                       "official": official}
         if baseline:
-            still = constant_velocity(traj)
             out[f"{split}_static"] = {**metrics(still, traj), **outcome(still, traj, success), "official": official_still}
     return out
