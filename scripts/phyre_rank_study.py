@@ -3,6 +3,7 @@
     .venv/bin/python scripts/phyre_rank_study.py --out runs/phyre_rank_study --nff models/phyre/nff.pt \
         --classifier models/phyre/classifier.pt --candidates 1000 --tasks-per-template 10 [--shard 0/2]
     .venv/bin/python scripts/phyre_rank_study.py --out runs/phyre_rank_study --report [--plan runs/phyre_plan_v05c]
+    .venv/bin/python scripts/phyre_rank_study.py --out runs/study_a runs/study_b --report   # studied in chunks
 
 The first form scores a fold's test tasks the way ``nff phyre plan`` does (same tasks, candidates and
 rollouts) and also simulates *every* valid candidate in the real simulator, keeping per task (one ``.npz``,
@@ -48,7 +49,7 @@ def collect(args) -> None:
     if (out / "study.json").exists():
         old = json.loads((out / "study.json").read_text())
         if old != meta:
-            raise SystemExit(f"{out} holds a study of other models or candidates ({old}); use another --out")
+            raise SystemExit(f"{out} holds a study of other models or another config ({old}); use another --out")
     else:
         write_json(out / "study.json", meta)
     with PhyreWorker() as w:
@@ -62,7 +63,8 @@ def collect(args) -> None:
         for task in tqdm(todo, desc=f"study {i}/{n}"):
             handle, _, _ = w.init([task])
             scene = w.candidates(handle, 0, cache[: cfg.candidates])
-            p = plan.predicted_scores(nff, clf, scene, task, cfg.batch, cfg.analytic)
+            p = plan.predicted_scores(nff, clf, scene, task, cfg.batch, cfg.analytic, cfg.touch_window,
+                                      cfg.touch_tolerance_px)
             acts = scene.actions[p["index"]]
             status = np.concatenate([w.simulate(handle, 0, acts[lo:lo + 500], need_images=False).statuses
                                      for lo in range(0, len(acts), 500)]) if len(acts) else np.zeros(0, int)
@@ -77,6 +79,20 @@ def auccess(tasks: list[str], logs: list[list[int]]) -> tuple[float, float, floa
         for s in log:
             ev.maybe_log_attempt(k, s)
     return 100 * ev.get_auccess(), 100 * ev.solved_within(1), 100 * ev.solved_within(MAX_TEST_ATTEMPTS)
+
+
+# pairs of orders whose difference the report gives task by task: (new, reference)
+PAIRED = (("touching, tolerance 6 px, window 6, spread 1.0", "touching, tolerance 2.5 px, window 4, spread 1.0"),
+          ("classifier, spread 1.0", "touching, spread 1.0"),
+          ("touching, spread 1.0", "analytic, touching (goal_priority)"))
+
+
+def paired_difference(tasks: list[str], new: list[list[int]], ref: list[list[int]]) -> str:
+    """AUCCESS of ``new`` minus ``ref`` with its standard error over tasks (AUCCESS is the mean of the
+    tasks' own AUCCESS), and on how many tasks each is ahead."""
+    d = np.array([auccess([t], [a])[0] - auccess([t], [b])[0] for t, a, b in zip(tasks, new, ref)])
+    se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return f"{d.mean():+.2f} ± {se:.2f} (ahead on {(d > 0).sum()} tasks, behind on {(d < 0).sum()})"
 
 
 def percentile(score: np.ndarray) -> np.ndarray:
@@ -127,6 +143,7 @@ def rankings(d: dict, seed: int, task: str, variants: bool = True,
             wt * percentile(c) + (1 - wt) * percentile(prio))
     summary = plan.outcome_summary(gap)
     for r in spreads:
+        out[f"analytic (as planned), spread {r}"] = plan.spread_order(a, summary, r)
         out[f"touching, spread {r}"] = plan.spread_order(prio, summary, r)
         out[f"classifier, spread {r}"] = plan.spread_order(c, summary, r)
     for tol in (1.0, TOLERANCE_PX, 4.0, 6.0, 8.0):  # the touching rule's own parameters, spread as planned
@@ -180,10 +197,27 @@ def template_table(tasks: list[str], data: list[dict]) -> None:
               f"{np.median(first['classifier']) if both else float('nan'):.0f}")
 
 
+def study_files(outs: list[str]) -> tuple[dict, list[Path]]:
+    """The task files of one or more studies of the same models and candidates (e.g. a fold's test tasks
+    studied in chunks), sorted by task; fails on a mismatch or a task studied twice."""
+    metas = {o: json.loads((Path(o) / "study.json").read_text()) for o in outs}
+    first = metas[outs[0]]
+    for o, m in metas.items():
+        if m["models"] != first["models"]:
+            raise SystemExit(f"{o} studies other models than {outs[0]}: {m['models']} vs {first['models']}")
+        for key in ("setup", "fold", "candidates", "analytic", "batch", "seed"):
+            if m["config"].get(key) != first["config"].get(key):
+                raise SystemExit(f"{o} has {key}={m['config'].get(key)}, {outs[0]} has {first['config'].get(key)}")
+    files = sorted((f for o in outs for f in Path(o).glob("*.npz")), key=lambda f: f.stem)
+    stems = [f.stem for f in files]
+    if len(set(stems)) != len(stems):
+        twice = sorted({s for s in stems if stems.count(s) > 1})
+        raise SystemExit(f"tasks studied in more than one of {outs}: {twice[:5]}")
+    return first, files
+
+
 def report(args) -> None:
-    out = Path(args.out)
-    meta = json.loads((out / "study.json").read_text())
-    files = sorted(out.glob("*.npz"))
+    meta, files = study_files(args.out)
     tasks = [f.stem.replace("-", ":") for f in files]
     logs: dict[str, list[list[int]]] = {}
     solvable, frac, data = [], [], []
@@ -208,17 +242,23 @@ def report(args) -> None:
     for name, lg in logs.items():
         res[name] = auccess(tasks, lg)
         print(f"{name:45s} AUCCESS {res[name][0]:6.2f}  solved@1 {res[name][1]:5.1f}%  solved@100 {res[name][2]:5.1f}%")
+    print("\npaired over tasks (± one standard error):")
+    for a, b in PAIRED:
+        if a in logs and b in logs:
+            print(f"{a} minus {b}: {paired_difference(tasks, logs[a], logs[b])}")
     template_table(tasks, data)
     candidates_table(tasks, data, meta["config"]["candidates"])
     if merged:
         if merged["tasks"] != len(tasks):
             raise SystemExit(f"{args.plan} has {merged['tasks']} tasks, the study {len(tasks)}")
-        order = {"margin": "analytic, margin (the rule before 2026-12-17)",
-                 "touching": "analytic, touching (goal_priority)"}[merged["config"].get("analytic", "margin")]
-        if spread and merged["config"].get("analytic", "margin") != "touching":
-            raise SystemExit(f"{args.plan} spreads the margin order; the study spreads only the touching one")
-        order, clf = ((f"touching, spread {spread}", f"classifier, spread {spread}") if spread
-                      else (order, "classifier"))
+        rule = ("analytic", "touch_tolerance_px", "touch_window")
+        studied = {**{k: getattr(plan.PlanConfig(), k) for k in rule}, **meta["config"]}
+        planned = {**{k: getattr(plan.PlanConfig(), k) for k in rule}, "analytic": "margin", **merged["config"]}
+        if any(studied[k] != planned[k] for k in rule):
+            raise SystemExit(f"{args.plan} ranks by another analytic rule than the study "
+                             f"({ {k: planned[k] for k in rule} } vs { {k: studied[k] for k in rule} })")
+        order, clf = ((f"analytic (as planned), spread {spread}", f"classifier, spread {spread}") if spread
+                      else ("analytic (as planned)", "classifier"))
         for name, mine in (("random", "random"), ("analytic", order), ("classifier", clf)):
             print(f"check {name}: plan {merged[name]['auccess']:.2f}, study {res[mine][0]:.2f}")
     if args.json:
@@ -228,7 +268,8 @@ def report(args) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, nargs="+",
+                   help="the study's folder; with --report, several folders of one study are reported together")
     p.add_argument("--report", action="store_true", help="compute the rankings' AUCCESS from the study files")
     p.add_argument("--plan", help="with --report: a finished plan of the same tasks and candidates, to check against")
     p.add_argument("--json")
@@ -245,6 +286,10 @@ def main() -> None:
     from nff_vision.runtime import configure
 
     configure()
+    if not args.report:
+        if len(args.out) != 1:
+            p.error("collecting a study takes one --out folder")
+        args.out = args.out[0]
     report(args) if args.report else collect(args)
 
 

@@ -61,7 +61,8 @@ def study_task(worker, nff, cache: np.ndarray, task: str, d: dict, args, rcfg) -
 
     def rescore(observed, r):
         t0 = time.perf_counter()
-        p = plan.predicted_scores(refine(nff, observed, rcfg, seed=r), None, scene, task, analytic=args.analytic)
+        p = plan.predicted_scores(refine(nff, observed, rcfg, seed=r), None, scene, task, analytic=args.analytic,
+                                  window=args.touch_window, tolerance=args.touch_tolerance_px)
         if not np.array_equal(p["index"], d["index"]):
             raise SystemExit(f"{task}: the candidates' validity differs from the study's; is --candidates right?")
         wall.append(time.perf_counter() - t0)
@@ -85,6 +86,8 @@ def collect(args) -> None:
 
     study = json.loads((Path(args.study) / "study.json").read_text())
     args.candidates, args.analytic = study["config"]["candidates"], study["config"]["analytic"]
+    rule = {**plan.LEGACY, **study["config"]}  # studies made before the touching rule was configurable: 2.5 px, 4
+    args.touch_window, args.touch_tolerance_px = rule["touch_window"], rule["touch_tolerance_px"]
     rcfg = refine_config(args)
     out = Path(args.out)
     meta = {"study": str(args.study), "refine": vars(rcfg), "refinements": args.refinements, "spread": args.spread,

@@ -60,6 +60,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--analytic", default="touching", choices=("touching", "margin"),
                     help="the analytic scorer's order: touching = reached first, by frames touching (default); "
                          "margin = deepest overlap first (plans before 2026-12-17)")
+    pl.add_argument("--touch-tolerance", type=float, default=None,
+                    help="the analytic order's touching rule: a gap of at most this many px (default 6; plans before "
+                         "2026-12-18 used 2.5, the rule that reproduces phyre's label on real rollouts)")
+    pl.add_argument("--touch-window", type=int, default=None,
+                    help="for this many consecutive frames, 1 s apart (default 6; 4 before 2026-12-18)")
     pl.add_argument("--spread", type=float, default=1.0,
                     help="after a failed attempt, pass over candidates whose predicted goal-gap series lies within "
                          "this distance of it (plan.spread_order; 1.0 ~ 12 px in every frame; default 1.0); "
@@ -161,8 +166,9 @@ def _plan(args: argparse.Namespace) -> None:
         cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
                               tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic,
                               spread=args.spread, refine=args.refine,
-                              **{k: v for k, v in (("refine_steps", args.refine_steps), ("refine_lr", args.refine_lr))
-                                 if v is not None})
+                              **{k: v for k, v in (("refine_steps", args.refine_steps), ("refine_lr", args.refine_lr),
+                                                   ("touch_tolerance_px", args.touch_tolerance),
+                                                   ("touch_window", args.touch_window)) if v is not None})
         nff = load_model(args.nff)
         clf = None if args.classifier == "none" else load_model(args.classifier)
         models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}

@@ -101,6 +101,13 @@ def test_goal_priority_ranks_reached_goals_by_frames_touching_not_by_overlap_dep
     assert p[3] == pytest.approx(-1.0 - 1.5) and p[1] == pytest.approx(6 / 9)
     with pytest.raises(ValueError, match="analytic='depth'"):
         plan.PlanConfig(analytic="depth")
+    # the planner's own touching rule: a 4-px tolerance reaches the 4th series, a 6-frame window drops the 1st
+    assert (plan.ANALYTIC_ORDERS["touching"](gap, 4, 4.0) >= 0).tolist() == [True, True, False, True, False]
+    assert (plan.ANALYTIC_ORDERS["touching"](gap, 6, 2.5) >= 0).tolist() == [False, True, False, False, False]
+    assert plan.ANALYTIC_ORDERS["margin"](gap, 4, 99.0).tolist() == goal_score(gap).tolist()
+    for bad in ({"touch_window": 0}, {"touch_window": 18}, {"touch_tolerance_px": float("nan")}):
+        with pytest.raises(ValueError, match="need a gap >= 0 px and a window of 1 to 17 frames"):
+            plan.PlanConfig(**bad)
 
 
 def test_spread_order_passes_over_near_copies_of_earlier_picks():
@@ -331,6 +338,14 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
     with pytest.raises(ValueError, match=r"another config \(spread: 0.0 -> 1.0"):
         plan.run(tmp_path / "o", None, None, cfg, progress=False, models=meta["models"])
     legacy = dataclasses.replace(cfg, spread=0.0)
+    assert plan.run(tmp_path / "o", None, None, legacy, progress=False, models=meta["models"]) == meta["tasks"]
+    # and before the touching rule was configurable, with goal.py's rule (2.5 px for 4 frames)
+    assert (cfg.touch_tolerance_px, cfg.touch_window) == (6.0, 6)
+    del meta["config"]["touch_tolerance_px"], meta["config"]["touch_window"]
+    (tmp_path / "o" / "plan.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"another config \(.*touch_tolerance_px: 2.5 -> 6.0"):
+        plan.run(tmp_path / "o", None, None, legacy, progress=False, models=meta["models"])
+    legacy = dataclasses.replace(legacy, touch_tolerance_px=2.5, touch_window=4)
     assert plan.run(tmp_path / "o", None, None, legacy, progress=False, models=meta["models"]) == meta["tasks"]
     with pytest.raises(ValueError, match="shard 2/2"):
         plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)

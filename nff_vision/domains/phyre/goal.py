@@ -118,4 +118,5 @@ def goal_priority(gap: np.ndarray, window: int = WINDOW, tolerance: float = TOLE
     return np.where(excess > 0, -1.0 - excess, 0.0) + touching
 
 
-ANALYTIC_ORDERS = {"touching": goal_priority, "margin": goal_score}  # PlanConfig.analytic
+# PlanConfig.analytic: each maps (gap [K, T], window, tolerance) to [K] scores, higher first
+ANALYTIC_ORDERS = {"touching": goal_priority, "margin": lambda gap, window, tolerance: goal_score(gap, window)}
