@@ -49,7 +49,10 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
     spread = res["config"].get("spread", 0.0)  # plans before 2026-12-18 did not spread
     for key, label in NAMES.items():
         if key == "analytic":
-            label += f" ({ANALYTIC_WORDS[order]}{f', spread {spread:g}' if spread else ''})"
+            rule = {**plan.LEGACY, **res["config"]}  # plans before 2026-12-18: 2.5 px for 4 frames
+            touch = (f" ({rule['touch_tolerance_px']:g} px, {rule['touch_window']} frames)"
+                     if order == "touching" else "")
+            label += f" ({ANALYTIC_WORDS[order]}{touch}{f', spread {spread:g}' if spread else ''})"
         if key == "classifier" and spread:
             label += f" (spread {spread:g})"
         if key in res:
@@ -128,7 +131,7 @@ def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> s
     which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of {templates}"
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
-`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""} --out {args.plan}`
+`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""}{f" --touch-tolerance {cfg['touch_tolerance_px']:g} --touch-window {cfg['touch_window']}" if "touch_window" in cfg else ""} --out {args.plan}`
 (classifier {classifier_line(Path(args.classifier), rss_c)}).
 
 {name} fold {cfg['fold']}, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's

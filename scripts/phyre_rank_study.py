@@ -27,7 +27,7 @@ import numpy as np
 
 from nff_vision.domains.phyre import plan
 from nff_vision.domains.phyre.api import roc_auc
-from nff_vision.domains.phyre.goal import TOLERANCE_PX, WINDOW, goal_priority, goal_score
+from nff_vision.domains.phyre.goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_priority, goal_score
 from nff_vision.io import atomic_path, write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
 
@@ -113,12 +113,16 @@ def neighbour_mean(actions: np.ndarray, score: np.ndarray, k: int) -> np.ndarray
 SPREADS = (0.5, 1.0, 2.0)  # radii of plan.spread_order studied
 
 
-def rankings(d: dict, seed: int, task: str, variants: bool = True,
-             spreads: tuple[float, ...] = SPREADS) -> dict[str, np.ndarray]:
+def rankings(d: dict, seed: int, task: str, variants: bool = True, spreads: tuple[float, ...] = SPREADS,
+             rule: dict | None = None) -> dict[str, np.ndarray]:
     """Every ranking studied (only the ``MAIN`` ones without ``variants``), as orders of the task's valid
-    candidates."""
+    candidates. "analytic (as planned)" ranks by the study's analytic scores, or by ``rule`` (a plan's
+    ``analytic``, ``touch_window`` and ``touch_tolerance_px``) applied to the predicted gaps."""
     a, c, gap = d["score_analytic"], d["score_classifier"], d["gap"]
     bad = ~d["finite"]
+    if rule is not None:
+        a = np.where(bad, -np.inf, ANALYTIC_ORDERS[rule["analytic"]](gap, rule["touch_window"],
+                                                                     rule["touch_tolerance_px"]))
     margin, prio = goal_score(gap), np.where(bad, -np.inf, goal_priority(gap))
     out = {"random": plan.random_order(seed, task, len(d["status"])), "analytic (as planned)": plan.best_first(a),
            "classifier": plan.best_first(c),
@@ -223,6 +227,8 @@ def report(args) -> None:
     solvable, frac, data = [], [], []
     merged = plan.merge(args.plan) if args.plan else None
     spread = merged["config"].get("spread", 0.0) if merged else 0.0
+    # the plan's analytic rule (plans before 2026-12-17 ranked by the margin, before 2026-12-18 at 2.5 px, 4)
+    rule = {"analytic": "margin", **plan.LEGACY, **merged["config"]} if merged else None
     spreads = tuple(sorted(set(SPREADS) | ({spread} if spread else set())))
     for task, f in zip(tasks, files):
         try:
@@ -234,7 +240,7 @@ def report(args) -> None:
         solved = np.array([is_solved(s) for s in d["status"]])
         solvable.append(bool(solved.any()))
         frac.append(float(solved.mean()) if len(solved) else 0.0)
-        for name, order in rankings(d, 0, task, spreads=spreads).items():
+        for name, order in rankings(d, 0, task, spreads=spreads, rule=rule).items():
             logs.setdefault(name, []).append(attempts_in_order(d["status"][order].tolist()))
     print(f"{len(tasks)} tasks ({meta['config']['candidates']} candidates each); {sum(solvable)} have a solving "
           f"candidate; solving share of valid candidates: mean {np.mean(frac):.4f}, median {np.median(frac):.4f}")
@@ -251,12 +257,6 @@ def report(args) -> None:
     if merged:
         if merged["tasks"] != len(tasks):
             raise SystemExit(f"{args.plan} has {merged['tasks']} tasks, the study {len(tasks)}")
-        rule = ("analytic", "touch_tolerance_px", "touch_window")
-        studied = {**{k: getattr(plan.PlanConfig(), k) for k in rule}, **meta["config"]}
-        planned = {**{k: getattr(plan.PlanConfig(), k) for k in rule}, "analytic": "margin", **merged["config"]}
-        if any(studied[k] != planned[k] for k in rule):
-            raise SystemExit(f"{args.plan} ranks by another analytic rule than the study "
-                             f"({ {k: planned[k] for k in rule} } vs { {k: studied[k] for k in rule} })")
         order, clf = ((f"analytic (as planned), spread {spread}", f"classifier, spread {spread}") if spread
                       else ("analytic (as planned)", "classifier"))
         for name, mine in (("random", "random"), ("analytic", order), ("classifier", clf)):
