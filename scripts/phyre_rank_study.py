@@ -205,11 +205,13 @@ def study_files(outs: list[str]) -> tuple[dict, list[Path]]:
     """The task files of one or more studies of the same models and candidates (e.g. a fold's test tasks
     studied in chunks), sorted by task; fails on a mismatch or a task studied twice."""
     metas = {o: json.loads((Path(o) / "study.json").read_text()) for o in outs}
+    for m in metas.values():  # studies made before the touching rule was configurable used 2.5 px, 4 frames
+        m["config"] = {**{k: plan.LEGACY[k] for k in ("touch_tolerance_px", "touch_window")}, **m["config"]}
     first = metas[outs[0]]
     for o, m in metas.items():
         if m["models"] != first["models"]:
             raise SystemExit(f"{o} studies other models than {outs[0]}: {m['models']} vs {first['models']}")
-        for key in ("setup", "fold", "candidates", "analytic", "batch", "seed"):
+        for key in ("setup", "fold", "candidates", "analytic", "batch", "seed", "touch_tolerance_px", "touch_window"):
             if m["config"].get(key) != first["config"].get(key):
                 raise SystemExit(f"{o} has {key}={m['config'].get(key)}, {outs[0]} has {first['config'].get(key)}")
     files = sorted((f for o in outs for f in Path(o).glob("*.npz")), key=lambda f: f.stem)
