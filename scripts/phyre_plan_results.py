@@ -49,7 +49,7 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
     spread = res["config"].get("spread", 0.0)  # plans before 2026-12-18 did not spread
     for key, label in NAMES.items():
         if key == "analytic":
-            rule = {**plan.LEGACY, **res["config"]}  # plans before 2026-12-18: 2.5 px for 4 frames
+            rule = plan.made_with(res["config"])  # plans before 2026-12-18: 2.5 px for 4 frames
             touch = (f" ({rule['touch_tolerance_px']:g} px, {rule['touch_window']} frames)"
                      if order == "touching" else "")
             label += f" ({ANALYTIC_WORDS[order]}{touch}{f', spread {spread:g}' if spread else ''})"

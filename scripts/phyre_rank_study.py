@@ -205,8 +205,8 @@ def study_files(outs: list[str]) -> tuple[dict, list[Path]]:
     """The task files of one or more studies of the same models and candidates (e.g. a fold's test tasks
     studied in chunks), sorted by task; fails on a mismatch or a task studied twice."""
     metas = {o: json.loads((Path(o) / "study.json").read_text()) for o in outs}
-    for m in metas.values():  # studies made before the touching rule was configurable used 2.5 px, 4 frames
-        m["config"] = {**{k: plan.LEGACY[k] for k in ("touch_tolerance_px", "touch_window")}, **m["config"]}
+    for m in metas.values():  # e.g. studies made before the touching rule was configurable: 2.5 px, 4 frames
+        m["config"] = plan.made_with(m["config"])
     first = metas[outs[0]]
     for o, m in metas.items():
         if m["models"] != first["models"]:
@@ -230,7 +230,7 @@ def report(args) -> None:
     merged = plan.merge(args.plan) if args.plan else None
     spread = merged["config"].get("spread", 0.0) if merged else 0.0
     # the plan's analytic rule (plans before 2026-12-17 ranked by the margin, before 2026-12-18 at 2.5 px, 4)
-    rule = {"analytic": "margin", **plan.LEGACY, **merged["config"]} if merged else None
+    rule = plan.made_with(merged["config"]) if merged else None
     spreads = tuple(sorted(set(SPREADS) | ({spread} if spread else set())))
     for task, f in zip(tasks, files):
         try:

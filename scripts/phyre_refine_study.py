@@ -86,7 +86,7 @@ def collect(args) -> None:
 
     study = json.loads((Path(args.study) / "study.json").read_text())
     args.candidates, args.analytic = study["config"]["candidates"], study["config"]["analytic"]
-    rule = {**plan.LEGACY, **study["config"]}  # studies made before the touching rule was configurable: 2.5 px, 4
+    rule = plan.made_with(study["config"])  # studies made before the touching rule was configurable: 2.5 px, 4
     args.touch_window, args.touch_tolerance_px = rule["touch_window"], rule["touch_tolerance_px"]
     rcfg = refine_config(args)
     out = Path(args.out)

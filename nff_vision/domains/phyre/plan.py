@@ -86,7 +86,12 @@ class PlanConfig:
 
 
 # what plans written before a field of PlanConfig existed were made with, where that is not its default now
-LEGACY = {"spread": 0.0, "touch_tolerance_px": TOLERANCE_PX, "touch_window": WINDOW}
+LEGACY = {"analytic": "margin", "spread": 0.0, "touch_tolerance_px": TOLERANCE_PX, "touch_window": WINDOW}
+
+
+def made_with(config: dict) -> dict:
+    """A plan's (or rank study's) saved config with every field it predates filled in as it was made."""
+    return {**dataclasses.asdict(PlanConfig()), **LEGACY, **config}
 
 
 def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
@@ -308,7 +313,7 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
         if (out / "plan.json").exists():
             old = json.loads((out / "plan.json").read_text())
             # fields added since: what those plans were made with
-            old["config"] = {**dataclasses.asdict(PlanConfig()), **LEGACY, **old["config"]}
+            old["config"] = made_with(old["config"])
             if old["config"] != plan["config"]:
                 diff = config_diff(old["config"], plan["config"])
                 raise ValueError(f"{out} holds a plan with another config ({diff}); resume it with that config or "
