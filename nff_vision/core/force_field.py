@@ -83,9 +83,17 @@ class DeepONetField(nn.Module):
             return self._antisymmetric_sum(prod, b, q, s, mask)
         return self.forward_pairs(source, pair[b, q, s], b, q, s, source.shape[1], branch=branch)
 
+    def query_term(self, query: torch.Tensor) -> torch.Tensor:
+        """``[B, Nq, H]``: the share of the trunk's first (linear) layer of the query-only features ``query``
+        ``[B, Nq, Fq]`` (the last ``Fq`` trunk inputs; see ``forward_pairs``). A domain whose query features do
+        not change during a rollout computes it once per rollout."""
+        first = self.trunk[0]
+        return query @ first.weight[:, first.in_features - query.shape[-1]:].T
+
     def forward_pairs(self, source: torch.Tensor, pair: torch.Tensor, b: torch.Tensor, q: torch.Tensor,
                       s: torch.Tensor, n_query: int, query: torch.Tensor | None = None,
-                      reduce: bool = True, branch: torch.Tensor | None = None) -> torch.Tensor:
+                      reduce: bool = True, branch: torch.Tensor | None = None,
+                      query_term: torch.Tensor | None = None) -> torch.Tensor:
         """Force on every query object from an explicit list of interacting pairs.
 
         Args:
@@ -99,18 +107,22 @@ class DeepONetField(nn.Module):
                 ``W (f_theta * f_phi) + b`` ``[P, out_dim]``, for a domain that shapes each pair's force
                 (e.g. a contact law) before summing.
             branch: optional ``self.branch(source)`` ``[B, M, H]`` computed beforehand.
+            query_term: optional ``self.query_term(query)`` ``[B, n_query, H]`` computed beforehand (then
+                ``query`` is not needed).
 
         Returns:
             ``[B, n_query, out_dim]`` summed force (``b`` only where a query has no neighbour).
         """
         B, M = source.shape[:2]
         branch = self.branch(source) if branch is None else branch  # [B, M, H], once per object
-        if query is None:
+        if query_term is None and query is not None:
+            query_term = self.query_term(query)
+        if query_term is None:
             trunk = self.trunk(pair)
         else:
             first, rest = self.trunk[0], self.trunk[1:]
             fp = pair.shape[-1]
-            own = rows(query @ first.weight[:, fp:].T, b * query.shape[1] + q)
+            own = rows(query_term, b * query_term.shape[1] + q)
             trunk = rest(pair @ first.weight[:, :fp].T + own + first.bias)  # [P, H], once per interacting pair
         prod = (trunk * rows(branch, b * M + s)).float()  # [P, H]; summed in fp32 even under autocast
         if not reduce:

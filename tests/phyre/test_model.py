@@ -147,3 +147,31 @@ def test_training_stopped_before_any_validated_epoch_still_writes_its_weights(on
     ck = read_checkpoint(ckpt)
     assert "selected_epoch" not in ck["meta"] and ck["history"]["resume_at"] == [0, 1]
     assert load_model(ckpt).integrator.method == "euler"  # the paper's default, as configured
+
+
+def test_broad_phase_over_movable_objects_finds_every_pair_the_all_pairs_test_finds():
+    """``candidates`` queries movable objects only; its pairs are those of the all-pairs definition: a
+    movable query, a valid other object or a wall whose bounding circle (or the wall) lies within
+    ``contact_margin`` of the query's, in (scene, query, source) order."""
+    from nff_vision.core.registry import create_model
+
+    force = create_model("phyre_nff", {}).force
+    g = torch.Generator().manual_seed(0)
+    B, N, margin = 7, 9, force.cfg.contact_margin
+    pos, rho = torch.rand(B, N, 2, generator=g), 0.02 + 0.1 * torch.rand(B, N, generator=g)
+    valid = torch.rand(B, N, generator=g) < 0.85
+    movable = (torch.rand(B, N, generator=g) < 0.4) & valid
+    mov_b, mov_i = movable.nonzero(as_tuple=True)
+    got = torch.stack(force.candidates(pos, rho, {"valid": valid, "mov_b": mov_b, "mov_i": mov_i}), 1).tolist()
+    expected = []
+    for b in range(B):
+        walls = [pos[b, :, 1], 1 - pos[b, :, 1], pos[b, :, 0], 1 - pos[b, :, 0]]  # bottom, top, left, right
+        for q in range(N):
+            if not movable[b, q]:
+                continue
+            for s in range(N):
+                if s != q and valid[b, s] and float((pos[b, q] - pos[b, s]).norm() - rho[b, q] - rho[b, s]) < margin:
+                    expected.append([b, q, s])
+            expected += [[b, q, N + k] for k in range(4) if float(walls[k][q] - rho[b, q]) < margin]
+    assert got == expected
+    assert 0 < len(got) < B * N * (N + 4) // 4  # the test covers both outcomes

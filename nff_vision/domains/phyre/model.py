@@ -117,32 +117,42 @@ class PhyreForce(nn.Module):
         return self.encoder(masks)[inverse.to(obj_id.device)]
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[B, N, 3]`` from states ``[B, N, 3]`` and a context completed by ``PhyreSimulator.prepare``."""
         B, N = q.shape[:2]
         obj = self.objects(q, qd, ctx)
         pr = self.touching_pairs(q, qd, ctx, obj)
         b, qi, si = pr["b"], pr["q"], pr["s"]
         # only sources that take part in a pair go through the branch network
         used, s_idx = torch.unique(b * (N + N_WALLS) + si, return_inverse=True)
-        src = obj["source"].view(-1, obj["source"].shape[-1])[used][None]  # [1, U, Fb]
+        src = self.sources(used, qd, ctx, obj)[None]  # [1, U, Fb]
         raw = self.field.forward_pairs(src, pr["features"], torch.zeros_like(b), b * N + qi, s_idx, B * N,
-                                       query=obj["static"].view(1, B * N, -1), reduce=False)  # [P, 3]
+                                       query_term=ctx["query_term"], reduce=False)  # [P, 3]
         return self.contact_law(raw, pr, obj, ctx)
 
+    def static_features(self, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[B, N, Fs]`` what the network knows of each object that a rollout does not change: its kind,
+        mask embedding, log area and extent (the query features, and the first ones of the branch input)."""
+        kind = torch.nn.functional.one_hot((ctx["color"] - 1).clamp(min=0), N_COLORS + N_WALLS).float()
+        return torch.cat([kind, ctx["emb"], ctx["log_area"][..., None], ctx["extent"][..., None]], -1)
+
     def objects(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Per-object quantities ``[B, N]``, the query features ``static`` ``[B, N, Fs]`` and the branch input
-        ``source`` ``[B, N + 4, Fb]`` (objects, then the four walls, which are sources only)."""
-        B = q.shape[0]
+        """Per-object extent ``rho``, angular velocity ``omega`` and ``cos``, ``sin`` of the rotation since
+        frame 0, all ``[B, N]``."""
         rho = ctx["extent"]
         phi = q[..., 2] / rho - ctx["theta0"]  # rotation since frame 0 (the canonical mask's pose)
-        omega = qd[..., 2] / rho
-        cos, sin = phi.cos(), phi.sin()
-        kind = torch.nn.functional.one_hot((ctx["color"] - 1).clamp(min=0), N_COLORS + N_WALLS).float()
-        static = torch.cat([kind, ctx["emb"], ctx["log_area"][..., None], rho[..., None]], -1)
-        obj = torch.cat([static, cos[..., None], sin[..., None], omega[..., None], qd[..., :2]], -1)
-        walls = torch.zeros(B, N_WALLS, obj.shape[-1], device=q.device)
-        walls[..., N_COLORS + torch.arange(N_WALLS)] = torch.eye(N_WALLS, device=q.device)
-        return {"rho": rho, "omega": omega, "cos": cos, "sin": sin, "static": static,
-                "source": torch.cat([obj, walls], 1)}
+        return {"rho": rho, "omega": qd[..., 2] / rho, "cos": phi.cos(), "sin": phi.sin()}
+
+    def sources(self, used: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
+                obj: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[U, Fb]`` branch input of the sources ``used`` ``[U]`` (flat ``b * (N + 4) + s``; ``s >= N`` is a
+        wall, a source only, known by its kind alone): static features, cos, sin, ω, vx, vy."""
+        N = qd.shape[1]
+        b, s = used // (N + N_WALLS), used % (N + N_WALLS)
+        o, wall = s.clamp(max=N - 1), s >= N
+        rows = torch.cat([ctx["static"][b, o], obj["cos"][b, o, None], obj["sin"][b, o, None],
+                          obj["omega"][b, o, None], qd[b, o, :2]], -1)
+        walls = torch.nn.functional.one_hot(N_COLORS + (s - N).clamp(min=0), rows.shape[-1]).to(rows.dtype)
+        return torch.where(wall[:, None], walls, rows)
 
     def touching_pairs(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
                        obj: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -214,16 +224,20 @@ class PhyreForce(nn.Module):
         return {key: torch.cat([p[key] for p in parts])[back] for key in parts[0]}
 
     def candidates(self, pos: torch.Tensor, rho: torch.Tensor, ctx: dict[str, torch.Tensor]):
-        """Broad phase: ``(b, q, s)`` of movable queries and the sources (objects, then walls) whose bounding
-        circles come within ``contact_margin`` of them."""
-        B, N = pos.shape[:2]
-        dist = (pos[:, :, None] - pos[:, None]).norm(dim=-1)  # [B, N, N]
-        near = dist - rho[:, :, None] - rho[:, None] < self.cfg.contact_margin
-        near &= ctx["valid"][:, None] & ~torch.eye(N, dtype=torch.bool, device=pos.device)
-        to_wall = torch.stack([pos[..., 1], 1 - pos[..., 1], pos[..., 0], 1 - pos[..., 0]], -1)  # [B, N, 4]
-        near = torch.cat([near, to_wall - rho[..., None] < self.cfg.contact_margin], 2)
-        near &= (ctx["movable"] > 0)[:, :, None]
-        return near.nonzero(as_tuple=True)
+        """Broad phase: ``(b, q, s)`` of movable queries (``ctx['mov_b']``, ``ctx['mov_i']``, listed once per
+        rollout by ``PhyreSimulator.prepare``) and the sources (objects, then walls) whose bounding circles
+        come within ``contact_margin`` of them, in ``(b, q, s)`` order. Static objects are never queried, so
+        the cost grows with movable objects times objects, not objects squared."""
+        N = pos.shape[1]
+        mb, mi = ctx["mov_b"], ctx["mov_i"]  # [M]
+        p, r = pos[mb, mi], rho[mb, mi]  # [M, 2], [M]
+        dist = (p[:, None] - pos[mb]).norm(dim=-1)  # [M, N]
+        near = dist - r[:, None] - rho[mb] < self.cfg.contact_margin
+        near &= ctx["valid"][mb] & (torch.arange(N, device=pos.device) != mi[:, None])
+        to_wall = torch.stack([p[:, 1], 1 - p[:, 1], p[:, 0], 1 - p[:, 0]], -1)  # [M, 4]
+        near = torch.cat([near, to_wall - r[:, None] < self.cfg.contact_margin], 1)
+        m, s = near.nonzero(as_tuple=True)
+        return mb[m], mi[m], s
 
 
 class PhyreSimulator(LearnedSimulator):
@@ -251,6 +265,10 @@ class PhyreSimulator(LearnedSimulator):
         out["emb"] = self.force.embed(ids)
         out["radius"], out["grid_id"] = bank.radius[cpu].to(q0.device), bank.grid_id[cpu].to(q0.device)
         out["points"] = bank.points[cpu].to(q0.device)
+        # fixed during the rollout, so computed once instead of at every force evaluation
+        out["mov_b"], out["mov_i"] = (ctx["movable"] > 0).nonzero(as_tuple=True)
+        out["static"] = self.force.static_features(out)  # [B, N, Fs]
+        out["query_term"] = self.force.field.query_term(out["static"].view(1, -1, out["static"].shape[-1]))
         return out
 
     def rollout(self, q0, qd0, ctx, times):
