@@ -1,6 +1,6 @@
 """Regenerates the PHYRE planning section of docs/RESULTS.md (Table 4): nothing is typed in by hand.
 
-    .venv/bin/python scripts/phyre_plan_results.py --plan runs/phyre_plan --plan-log runs/phyre_plan.err \
+    .venv/bin/python scripts/phyre_plan_results.py --plan runs/phyre_plan --plan-log runs/phyre_plan.0.err runs/phyre_plan.1.err \
         --classifier models/phyre/classifier.pt --classifier-log runs/phyre_classifier.err \
         --card models/phyre/classifier_README.md
 
@@ -175,7 +175,8 @@ def main() -> None:
     configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser()
     ap.add_argument("--plan", default="runs/phyre_plan")
-    ap.add_argument("--plan-log", default=None)
+    ap.add_argument("--plan-log", nargs="*", default=[],
+                    help="`/usr/bin/time -v` logs of the plan's shards: the largest peak memory is quoted")
     ap.add_argument("--nff", default="models/phyre/nff.pt")
     ap.add_argument("--classifier", default="models/phyre/classifier.pt")
     ap.add_argument("--classifier-log", default=None)
@@ -208,7 +209,8 @@ def main() -> None:
         test: api.evaluate_scorers(args.nff, args.classifier, args.test_data)})
     scores = {k: scores[k] for k in (held, test)}  # in this order (the file's keys are sorted)
     ev = cached_json(out / "evaluate.json", args.reuse, args.nff, lambda: api.evaluate(args.nff, args.test_data))
-    rss_c, rss_p = peak_rss_gib(args.classifier_log), peak_rss_gib(args.plan_log)
+    rss_c = peak_rss_gib(args.classifier_log)
+    rss_p = max((r for r in map(peak_rss_gib, args.plan_log) if r is not None), default=None)
     block = render(res, scores, ev, args, rss_c, rss_p, extra)
     print(block)
     replace_section(args.results, args.section, block)
