@@ -170,7 +170,8 @@ def first_candidates(d: dict, k: int) -> dict:
     return {name: (v[keep] if np.ndim(v) and len(v) == len(keep) else v) for name, v in d.items()}
 
 
-PLANNED = "touching as the planner's default, spread 1.0"  # orders the candidates table adds to MAIN
+# the orders the candidates table adds to MAIN: what ``nff phyre plan`` submits with its defaults
+PLANNED = ("touching as the planner's default, spread 1.0", "classifier, spread 1.0")
 
 
 def planned_orders(d: dict) -> dict[str, np.ndarray]:
@@ -179,15 +180,15 @@ def planned_orders(d: dict) -> dict[str, np.ndarray]:
     bad = ~d["finite"]
     a = np.where(bad, -np.inf, ANALYTIC_ORDERS[cfg.analytic](d["gap"], cfg.touch_window, cfg.touch_tolerance_px))
     summary = plan.outcome_summary(d["gap"])
-    return {PLANNED: plan.spread_order(a, summary, cfg.spread),
-            "classifier, spread 1.0": plan.spread_order(d["score_classifier"], summary, cfg.spread)}
+    return dict(zip(PLANNED, (plan.spread_order(a, summary, cfg.spread),
+                              plan.spread_order(d["score_classifier"], summary, cfg.spread))))
 
 
 def candidates_table(tasks: list[str], data: list[dict], total: int) -> None:
     """AUCCESS of the main orders and the planned ones when only the first K of the candidates are ranked,
     K up to all of them; then the planned order's gain from 1,000 to all candidates, task by task."""
     ks = [k for k in (125, 250, 500, 1000, 2000, 3000, 5000, 10_000) if k < total] + [total]
-    names = MAIN + tuple(planned_orders(data[0]))
+    names = MAIN + PLANNED
     print("\ncandidates K | " + " | ".join(names))
     at: dict[int, list[list[int]]] = {}
     for k in ks:
@@ -197,10 +198,10 @@ def candidates_table(tasks: list[str], data: list[dict], total: int) -> None:
             orders = {**rankings(sub, 0, task, variants=False), **planned_orders(sub)}
             for name in names:
                 logs[name].append(attempts_in_order(sub["status"][orders[name]].tolist()))
-        at[k] = logs[PLANNED]
+        at[k] = logs[PLANNED[0]]
         print(f"{k} | " + " | ".join(f"{auccess(tasks, logs[name])[0]:.2f}" for name in names))
     if total > 1000 and 1000 in at:
-        print(f"{PLANNED}, {total} minus 1000 candidates: {paired_difference(tasks, at[total], at[1000])}")
+        print(f"{PLANNED[0]}, {total} minus 1000 candidates: {paired_difference(tasks, at[total], at[1000])}")
 
 
 def template_table(tasks: list[str], data: list[dict]) -> None:
