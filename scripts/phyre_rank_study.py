@@ -171,7 +171,8 @@ def first_candidates(d: dict, k: int) -> dict:
 
 
 # the orders the candidates table adds to MAIN: what ``nff phyre plan`` submits with its defaults
-PLANNED = ("touching as the planner's default, spread 1.0", "classifier, spread 1.0")
+PLANNED = (f"touching as the planner's default, spread {plan.PlanConfig.spread}",
+           f"classifier, spread {plan.PlanConfig.spread}")
 
 
 def planned_orders(d: dict) -> dict[str, np.ndarray]:
