@@ -8,6 +8,10 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
+class ConfigTypeError(TypeError):
+    """A config value of the wrong type, named by its dotted field (what the CLI prints as an error)."""
+
+
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
     """Builds dataclass ``cls`` from ``data``; nested dataclass fields are built recursively.
 
@@ -38,16 +42,16 @@ def checked(ftype: Any, value: Any, where: str) -> Any:
     float, an int field an int; other annotations pass unchecked.
 
     Raises:
-        TypeError: the value does not fit, naming the field and the value.
+        ConfigTypeError: the value does not fit, naming the field and the value.
     """
     if ftype is bool:
         if isinstance(value, str) and value.lower() in BOOLS:
             return BOOLS[value.lower()]
         if not isinstance(value, bool):
-            raise TypeError(f"{where} must be true or false, got {value!r}")
+            raise ConfigTypeError(f"{where} must be true or false, got {value!r}")
     elif ftype in (int, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or (ftype is int and isinstance(value, float)):
-            raise TypeError(f"{where} must be {'an integer' if ftype is int else 'a number'}, got {value!r}")
+            raise ConfigTypeError(f"{where} must be {'an integer' if ftype is int else 'a number'}, got {value!r}")
         return ftype(value)
     return value
 
@@ -73,8 +77,9 @@ def config_diff(old: dict[str, Any], new: dict[str, Any], where: str = "") -> st
     return "; ".join(out)
 
 
-def apply_overrides(cfg: T, overrides: list[str]) -> T:
-    """Returns a copy of ``cfg`` with ``key=value`` overrides (dotted keys reach nested configs).
+def apply_overrides(cfg: T, overrides: list[str], where: str = "config") -> T:
+    """Returns a copy of ``cfg`` with ``key=value`` overrides (dotted keys reach nested configs); errors name
+    the key as ``<where>.<key>`` (e.g. ``train.epochs``, as the user typed it).
 
     Values are parsed as Python literals where possible (``lr=1e-3``, ``method='rk4'`` or ``method=rk4``);
     a bool field also takes ``true`` / ``false`` (``checked``).
@@ -84,7 +89,7 @@ def apply_overrides(cfg: T, overrides: list[str]) -> T:
     data = to_dict(cfg)
     for item in overrides:
         if "=" not in item:
-            raise ValueError(f"override {item!r} is not of the form key=value")
+            raise ValueError(f"override '{where}.{item}' is not of the form key=value")
         key, raw = item.split("=", 1)
         try:
             value = ast.literal_eval(raw)
@@ -94,9 +99,9 @@ def apply_overrides(cfg: T, overrides: list[str]) -> T:
         parts = key.split(".")
         for p in parts[:-1]:
             if p not in node or not isinstance(node[p], dict):
-                raise KeyError(f"override {item!r}: {p!r} is not a nested config")
+                raise KeyError(f"override '{where}.{item}': {p!r} is not a nested config")
             node = node[p]
         if parts[-1] not in node:
-            raise KeyError(f"override {item!r}: unknown key {parts[-1]!r}; valid keys: {sorted(node)}")
+            raise KeyError(f"override '{where}.{item}': unknown key {parts[-1]!r}; valid keys: {sorted(node)}")
         node[parts[-1]] = value
-    return from_dict(type(cfg), data)
+    return from_dict(type(cfg), data, where=where)

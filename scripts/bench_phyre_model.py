@@ -10,6 +10,7 @@ the real simulator: ``nff phyre evaluate --integrator``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -47,6 +48,9 @@ def main() -> None:
     p.add_argument("--tasks", default="00000:001,00013:011", help="tasks whose candidates are scored")
     p.add_argument("--integrators", default="verlet:0.05",
                    help="comma-separated METHOD:STEP test-time integrators timed beside the checkpoint's ('' = none)")
+    p.add_argument("--project", action="store_true",
+                   help="also time the NFF rollout with the non-penetration projection switched on "
+                        "(model.project_contacts), against it off")
     args = p.parse_args()
     alternatives = [IntegratorConfig.parse(x) for x in args.integrators.split(",") if x]
     torch.manual_seed(0)
@@ -68,10 +72,10 @@ def main() -> None:
     with PhyreWorker() as w:
         cache = action_cache(w)[: args.candidates]
         for task in args.tasks.split(","):
-            score_one_task(w, model, clf, task, cache, alternatives)
+            score_one_task(w, model, clf, task, cache, alternatives, args.project)
 
 
-def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=()) -> None:
+def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=(), project: bool = False) -> None:
     """Every stage of scoring the candidates of one task (as ``nff phyre plan`` does) against the real
     simulator's ``simulate_action`` with images for the same candidates."""
     K = len(cache)
@@ -122,6 +126,16 @@ def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=())
               f"{t_nff / t_alt:.2f}x faster than {own.method} {own.step_size} s; {t_alt / t_sim:.1f}x the simulator; "
               f"all scoring {(total - t_nff + t_alt) / t_sim:.1f}x; final centres of moving objects moved {moved:.1f} px on average")
     model.integrator = own
+    if project:  # the same weights and candidates, with and without non-penetration, best of two each
+        own_cfg, times = model.force.cfg, {}
+        for flag in (False, True):
+            model.force.cfg = dataclasses.replace(own_cfg, project_contacts=flag)
+            times[flag] = best_of(lambda: predict_states(model, st, bank, 17, batch=500, allow_nonfinite=True), 2)
+        model.force.cfg = own_cfg
+        on, off = times[True], times[False]
+        print(f"  NFF rollout with the projection {per(on):6.2f} ms / candidate, without {per(off):6.2f}: "
+              f"{on / off:.2f}x; with it {on / t_sim:.1f}x the simulator")
+
 
 if __name__ == "__main__":
     main()

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..config import ConfigTypeError
 from . import bench, checkpoint, iphyre, nbody, phyre
 
 
@@ -25,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     configure()
     try:
         args.func(args)
-    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as e:
+    except (ValueError, KeyError, FileNotFoundError, RuntimeError, ConfigTypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -23,6 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--actions-per-task", type=int, default=30)
     g.add_argument("--max-scan", type=int, default=20_000, help="candidates simulated per task at most")
     g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--stride", type=int, default=60,
+                   help="simulator steps (1/60 s) between recorded frames: 60 = 1 s, the paper's (default); 6 = 0.1 s, "
+                        "every contact seen (train with e.g. --set train.segment=11)")
     g.add_argument("--workers", type=int, default=2)
     g.add_argument("--limit", type=int, default=None, help="stop after this many new shards")
     g.set_defaults(func=_generate)
@@ -77,6 +80,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_plan)
 
+    d = v.add_parser("devbench", help="the fixed development benchmark: real outcomes cached once, a model's "
+                                      "AUCCESS, ROC AUC and overlap in minutes, paired over tasks")
+    d.add_argument("--bench", default="data/phyre/devbench_cross_fold1.npz",
+                   help="the benchmark file (default: tasks 21-30 of each cross-template test template, fold 1)")
+    d.add_argument("--build", action="store_true",
+                   help="(re)build --bench: place and really simulate every candidate of its tasks")
+    d.add_argument("--nff", default="models/phyre/nff.pt", help="the NFF checkpoint to score with")
+    d.add_argument("--set", nargs="*", default=[], metavar="model.KEY=VALUE",
+                   help="test-time changes to the NFF's model config, e.g. model.project_contacts=true")
+    d.add_argument("--out", default=None, help="score into this directory, one file per task (resumable)")
+    d.add_argument("--shard", default="0/1", help="i/n: score every n-th task from the i-th")
+    d.add_argument("--report", nargs="*", default=None, metavar="DIR",
+                   help="report these scored directories; each after the first also as a paired difference "
+                        "from the first")
+    d.add_argument("--json", default=None, help="write the report here")
+    d.set_defaults(func=_devbench)
+
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
     e.add_argument("--ckpt", default="models/phyre/nff.pt")
     e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
@@ -118,7 +138,7 @@ def _generate(args: argparse.Namespace) -> None:
     cfg = GenerateConfig(setup=args.setup, fold=args.fold, split=args.split, templates=args.templates,
                          template_ids=tuple(t for t in args.template_ids.split(",") if t),
                          tasks_per_template=args.tasks_per_template, actions_per_task=args.actions_per_task,
-                         max_scan=args.max_scan, seed=args.seed)
+                         max_scan=args.max_scan, seed=args.seed, stride=args.stride)
     out = args.out or f"data/generated/phyre/{args.setup}_fold{args.fold}" + ("_test" if args.split == "test" else "")
     t0 = time.perf_counter()
     ds = generate(out, cfg, workers=args.workers, limit=args.limit)
@@ -184,6 +204,36 @@ def _plan(args: argparse.Namespace) -> None:
     report({k: v for k, v in res.items() if isinstance(v, dict) and "auccess" in v}, None,
            ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100"))
     _write(args.json, res)
+
+
+def _devbench(args: argparse.Namespace) -> None:
+    from ..core.checkpoint import fingerprint, load_model
+    from ..domains.phyre import devbench
+
+    if args.build:
+        b = devbench.build(args.bench, devbench.BenchConfig())
+        print(f"wrote {args.bench}: {len(b.tasks)} tasks, {len(b.index)} valid candidates, "
+              f"{100 * (b.status > 0).mean():.1f} % solve")
+    bench = devbench.load(args.bench)
+    if args.out:
+        i, n = _shard(args.shard)
+        nff = devbench.with_overrides(load_model(args.nff), args.set)
+        meta = {"nff": fingerprint(args.nff), "set": sorted(args.set)}
+        devbench.score(bench, nff, None, args.out, (i, n), meta)
+    if args.report:
+        res = devbench.compare(bench, [(d, d) for d in args.report])
+        print(devbench.format_report(res))
+        _write(args.json, res)
+
+
+def _shard(spec: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in spec.split("/"))
+    except ValueError:
+        raise SystemExit(f"--shard {spec!r}: expected i/n, e.g. 0/2") from None
+    if not 0 <= i < n:
+        raise SystemExit(f"--shard {spec!r}: need 0 <= i < n")
+    return i, n
 
 
 def _write(path: str | None, res: dict) -> None:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +33,11 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    try:  # weights only: tensors and plain containers; a pickled object or callable is refused, never run
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise ValueError(f"checkpoint {path} holds more than weights and plain data (refused without running "
+                         f"any of it): {str(e).splitlines()[0]}") from None
     except Exception as e:  # noqa: BLE001 - re-raised with the file's name
         raise ValueError(f"checkpoint {path} cannot be read ({type(e).__name__}: {e})") from e
     for key in ("model_name", "model_config", "state_dict"):

@@ -48,5 +48,5 @@ def read_experiment(cls: type[E], path: str | os.PathLike | None, overrides: lis
     bad = [o for o in overrides if not o.startswith(("model.", "train."))]
     if bad:
         raise ValueError(f"overrides must start with 'model.' or 'train.': {bad}")
-    mcfg = apply_overrides(mcfg, mo)
-    return dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to))
+    mcfg = apply_overrides(mcfg, mo, where="model")
+    return dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to, where="train"))

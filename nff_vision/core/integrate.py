@@ -141,6 +141,7 @@ def odeint(
     step_size: float | None = None,
     tol: float = 1e-5,
     norm: str = "all",
+    project: Callable[[State], State] | None = None,
 ) -> tuple[State, int]:
     """Integrates ``func`` from ``y0`` at ``t[0]`` and returns (states at every ``t`` stacked on dim 0, nfe).
 
@@ -152,6 +153,9 @@ def odeint(
         step_size: substep length for fixed-grid methods.
         tol: relative and absolute tolerance of the adaptive method.
         norm: the adaptive method's error norm, ``"all"`` or ``"each"`` (``IntegratorConfig.norm``).
+        project: applied to the state after every substep (a constraint projection); fixed-grid methods
+            only. Velocity Verlet keeps the acceleration it computed before the projection for its next
+            half kick.
 
     Returns:
         ``(ys, nfe)``: ``ys[j]`` is ``[T, *y0[j].shape]``; ``nfe`` counts vector-field evaluations.
@@ -165,6 +169,9 @@ def odeint(
         raise ValueError("t must be strictly increasing or strictly decreasing")
     counted = CountingField(func)
     if method == "adaptive":
+        if project is not None:
+            raise ValueError("a constraint projection needs a fixed-grid method; the adaptive one has no steps "
+                             "of its own to project after")
         import torchdiffeq
 
         check_norm(norm)
@@ -188,6 +195,8 @@ def odeint(
                 y, accel = verlet_step(counted, tk + i * h, y, h, accel)
             else:
                 y = rk_step(counted, FIXED_GRID[method], tk + i * h, y, h)
+            if project is not None:
+                y = project(y)
         for j, yj in enumerate(y):
             out[j].append(yj)
     return tuple(torch.stack(o) for o in out), counted.nfe

@@ -146,3 +146,43 @@ def test_bf16_autocast_on_a_cpu_without_native_bf16_warns_before_training(monkey
         monkeypatch.setattr(T, "native_bf16_cpu", lambda: True)
         T.warn_if_emulated_bf16(TrainConfig(autocast_bf16=True), cpu)  # native bf16: nothing to say
         T.warn_if_emulated_bf16(TrainConfig(autocast_bf16=True), torch.device("meta"))  # not a CPU
+
+
+class _RunsCode:
+    """An object whose unpickling calls a function: what a crafted checkpoint uses to run code."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import pathlib
+
+        return pathlib.Path.touch, (pathlib.Path(self.marker),)
+
+
+def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_by_name_without_running_it(tmp_path):
+    import torch
+
+    from nff_vision.core.checkpoint import load_model, read_checkpoint
+    from nff_vision.core.registry import create_model
+
+    marker = tmp_path / "ran"
+    model = create_model("interaction_network", {})
+    bad = tmp_path / "crafted.pt"
+    torch.save({"model_name": "interaction_network", "model_config": {}, "state_dict": model.state_dict(),
+                "meta": _RunsCode(marker)}, bad)
+    for load in (read_checkpoint, load_model):
+        with pytest.raises(ValueError, match="crafted.pt holds more than weights"):
+            load(bad)
+    assert not marker.exists()
+
+
+def test_every_shipped_checkpoint_loads_as_weights_only():
+    from pathlib import Path
+
+    from nff_vision.core.checkpoint import load_model
+
+    shipped = sorted((Path(__file__).resolve().parents[2] / "models").rglob("*.pt"))
+    assert len(shipped) >= 7
+    for path in shipped:
+        assert sum(p.numel() for p in load_model(path).parameters()) > 0, path

@@ -175,3 +175,16 @@ def test_broad_phase_over_movable_objects_finds_every_pair_the_all_pairs_test_fi
             expected += [[b, q, N + k] for k in range(4) if float(walls[k][q] - rho[b, q]) < margin]
     assert got == expected
     assert 0 < len(got) < B * N * (N + 4) // 4  # the test covers both outcomes
+
+
+def test_the_real_simulator_barely_overlaps_objects_by_the_models_contact_geometry(one_template):
+    """Box2D keeps objects apart (to within its slop and the SDF grid's resolution), so the deepest overlap the
+    model's contact geometry measures on real rollouts is small; an untrained model's predicted rollouts, whose
+    contacts are far too soft to hold anything, sink deeper."""
+    from nff_vision.core.registry import create_model
+
+    model = create_model("phyre_nff", {"integrator": {"method": "verlet", "step_size": 0.05}}).eval()
+    depth = api.overlap_shard(model, one_template.shard(0))
+    assert depth["real"].shape == depth["predicted"].shape == (12,)
+    assert float(np.median(depth["real"])) < 2.0
+    assert float(np.median(depth["predicted"])) > 3 * max(float(np.median(depth["real"])), 1.0)

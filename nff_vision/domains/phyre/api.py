@@ -89,22 +89,23 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
 
 @torch.no_grad()
 def predict_states(model, st: dict[str, np.ndarray], bank: BankBuilder, frames: int, dt: float = 1.0,
-                   batch: int = 1000, allow_nonfinite: bool = False) -> dict[str, np.ndarray]:
+                   batch: int = 1000, allow_nonfinite: bool = False, overlap: bool = False) -> dict[str, np.ndarray]:
     """Predicted rollouts from frame 0 of ``st`` (``shard_states`` arrays: what an agent sees, the initial
     scene with the placed ball, everything at rest), ``frames`` frames ``dt`` s apart, ``batch`` rollouts at a
     time. Returns com ``[K, T, N, 2]`` px and rotation ``[K, T, N]`` rad since frame 0, and ``finite`` ``[K]``.
-    A rollout with NaN or inf raises, unless ``allow_nonfinite`` (a planner then ranks it last)."""
+    A rollout with NaN or inf raises, unless ``allow_nonfinite`` (a planner then ranks it last). With
+    ``overlap``, also ``overlap_px`` ``[K]``: the deepest overlap of a movable object over the frames."""
     model.attach(bank.build())
     K, N = st["obj_id"].shape
     times = torch.arange(frames, dtype=torch.float32) * dt
-    out = []
+    out, depth = [], []
     for lo in range(0, K, batch):
         sl = slice(lo, lo + batch)
         q0 = torch.from_numpy(st["q"][sl, 0]).float()
-        ctx = {"obj_id": torch.from_numpy(st["obj_id"][sl]), "color": torch.from_numpy(st["color"][sl].astype(np.int64)),
-               "theta0": torch.from_numpy(st["theta0"][sl]).float(),
-               "movable": torch.from_numpy(~np.isin(st["color"][sl], STATIC_COLORS)).float()}
+        ctx = states_context(st, sl)
         out.append(model.rollout(q0, torch.zeros_like(q0), ctx, times)[0])
+        if overlap:
+            depth.append(model.overlap(torch.nan_to_num(out[-1]), ctx) * SCENE)
     q = torch.cat(out).double().numpy()
     finite = np.isfinite(q).reshape(K, -1).all(1)
     if not finite.all():
@@ -113,7 +114,31 @@ def predict_states(model, st: dict[str, np.ndarray], bank: BankBuilder, frames: 
             raise FloatingPointError(f"the predicted rollouts {bad[:5].tolist()} contain NaN or inf")
         q[~finite] = st["q"][~finite, :1]  # frozen at the start, so that scorers see finite numbers
     extent = bank.extent(st["obj_id"])[:, None]
-    return {"com": q[..., :2] * SCENE, "rotation": q[..., 2] / extent - st["theta0"][:, None], "finite": finite}
+    res = {"com": q[..., :2] * SCENE, "rotation": q[..., 2] / extent - st["theta0"][:, None], "finite": finite}
+    if overlap:
+        res["overlap_px"] = torch.cat(depth).double().numpy()
+    return res
+
+
+def states_context(st: dict[str, np.ndarray], sl: slice = slice(None)) -> dict[str, torch.Tensor]:
+    """The model context of the rollouts ``sl`` of ``shard_states`` arrays ``st``."""
+    return {"obj_id": torch.from_numpy(st["obj_id"][sl]), "color": torch.from_numpy(st["color"][sl].astype(np.int64)),
+            "theta0": torch.from_numpy(st["theta0"][sl]).float(),
+            "movable": torch.from_numpy(~np.isin(st["color"][sl], STATIC_COLORS)).float()}
+
+
+@torch.no_grad()
+def overlap_shard(model, shard: Shard) -> dict[str, np.ndarray]:
+    """The deepest overlap (px) of a moving object in another object or a wall over each rollout's frames
+    (a solved real rollout's last frame repeats), ``[K]`` each: ``real`` (the simulator's states, measured
+    with the model's contact geometry) and ``predicted`` (the model's rollout from frame 0, as
+    ``predict_shard``)."""
+    bank = BankBuilder()
+    st = shard_states(shard, bank)
+    pred = predict_states(model, st, bank, shard.images.shape[1], overlap=True)
+    q = torch.from_numpy(st["q"]).float()
+    real = model.overlap(q, states_context(st)).double().numpy() * SCENE
+    return {"real": real, "predicted": pred["overlap_px"]}
 
 
 def predict_shard(model, shard: Shard, frames: int | None = None, dt: float = 1.0) -> dict[str, np.ndarray]:

@@ -27,6 +27,7 @@ from . import contact
 from .states import MaskBank
 
 N_COLORS = 6  # red, green, blue, purple, gray, black
+PROJECT_SLOP_PX = 1.0  # overlap tolerated by the non-penetration projection (the SDF grid's cells are 4 px)
 N_WALLS = contact.N_WALLS  # bottom, top, left, right
 PAIR_FEATURES = 20  # relative position, contact gap/normal/arm, contact velocity, both orientations
 FRICTION_LAWS = ("free", "coulomb")
@@ -56,6 +57,10 @@ class PhyreNFFConfig:
     # 0 = unbounded (as trained until 2026-12-16). Stopping a ball at 1 scene unit / s within one 1/60-s phyre
     # step takes 60, so 100 only removes the runaway contacts that blow up a rollout at a coarse step
     accel_max: float = 0.0
+    # non-penetration after every integration step (``PhyreForce.project``): an object sunk deeper than
+    # ``PROJECT_SLOP_PX`` into another or into a wall is moved out along the contact normal and loses its
+    # velocity into the contact; False = soft contacts only (every checkpoint before 2026-12-19)
+    project_contacts: bool = False
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -106,6 +111,7 @@ class PhyreForce(nn.Module):
             self.field.out.bias[0] = -3.0
         self.gravity = nn.Parameter(torch.tensor(float(cfg.gravity)))
         self.bank: MaskBank | None = None
+        self._geometry: tuple | None = None  # (q, ctx, pair geometry) of the last force evaluation, for project
 
     def embed(self, obj_id: torch.Tensor) -> torch.Tensor:
         """``[B, N, E]`` embeddings of the bank masks ``obj_id`` ``[B, N]`` (each distinct mask encoded once)."""
@@ -128,6 +134,55 @@ class PhyreForce(nn.Module):
         raw = self.field.forward_pairs(src, pr["features"], torch.zeros_like(b), b * N + qi, s_idx, B * N,
                                        query_term=ctx["query_term"], reduce=False)  # [P, 3]
         return self.contact_law(raw, pr, obj, ctx)
+
+    @property
+    def projects(self) -> bool:
+        """Whether ``LearnedSimulator`` applies ``project`` after every integration step."""
+        return self.cfg.project_contacts
+
+    def project(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Non-penetration ``[B, N, 3]`` -> ``[B, N, 3]``: every movable object whose outline lies more than
+        ``PROJECT_SLOP_PX`` inside another object or a wall is moved out along the contact normal by that
+        depth, and its velocity into the contact (relative to the source) is removed. Between two movable
+        objects each takes the share of the other's mass (area), so together they resolve the overlap once;
+        an object in several overlaps moves by their mean. The network still decides restitution and friction
+        before objects meet; this only forbids passing through (a predicted touch is then a real touch)."""
+        B, N = q.shape[:2]
+        last = getattr(self, "_geometry", None)
+        if last is not None and last[0] is q and last[1] is ctx:
+            g = last[2]  # the geometry of the force evaluation at these very positions
+        else:
+            g = self.pair_geometry(q, ctx, self.objects(q, qd, ctx))
+        self._geometry = None
+        depth = -g["geo"]["gap"] - PROJECT_SLOP_PX / contact.SCENE
+        pen = depth > 0
+        if not bool(pen.any()):
+            return q, qd
+        b, qi, obj_s, n, depth = g["b"][pen], g["q"][pen], g["obj_s"][pen], g["geo"]["normal"][pen], depth[pen]
+        s_movable = ~g["is_wall"][pen] & (ctx["movable"][b, obj_s] > 0)
+        m_q, m_s = ctx["area"][b, qi], ctx["area"][b, obj_s]
+        share = torch.where(s_movable, m_s / (m_q + m_s), torch.ones_like(m_q))[:, None]
+        s_vel = torch.where(s_movable[:, None], qd[b, obj_s, :2], torch.zeros_like(n))
+        v_in = ((qd[b, qi, :2] - s_vel) * n).sum(-1, keepdim=True).clamp(max=0)  # approaching speed, <= 0
+        flat = b * N + qi
+        count = q.new_zeros(B * N).index_add_(0, flat, torch.ones_like(depth)).clamp(min=1)[:, None]
+        dx = q.new_zeros(B * N, 2).index_add_(0, flat, share * depth[:, None] * n) / count
+        dv = q.new_zeros(B * N, 2).index_add_(0, flat, -share * v_in * n) / count
+        pad = lambda t: torch.cat([t, t.new_zeros(B * N, 1)], -1).view(B, N, 3)  # noqa: E731 - angle untouched
+        return q + pad(dx), qd + pad(dv)
+
+    @torch.no_grad()
+    def overlap(self, q: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[B]`` the deepest overlap (scene units, 0 if none) of any movable object's outline in another
+        object or a wall over the frames of ``q`` ``[B, T, N, 3]`` (``ctx`` completed by ``prepare``)."""
+        B, T = q.shape[:2]
+        worst = q.new_zeros(B)
+        for t in range(T):
+            g = self.pair_geometry(q[:, t], ctx, self.objects(q[:, t], torch.zeros_like(q[:, t]), ctx))
+            depth = (-g["geo"]["gap"]).clamp(min=0)
+            worst = worst.scatter_reduce(0, g["b"], depth, "amax")
+        return worst
 
     def static_features(self, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         """``[B, N, Fs]`` what the network knows of each object that a rollout does not change: its kind,
@@ -154,14 +209,14 @@ class PhyreForce(nn.Module):
         walls = torch.nn.functional.one_hot(N_COLORS + (s - N).clamp(min=0), rows.shape[-1]).to(rows.dtype)
         return torch.where(wall[:, None], walls, rows)
 
-    def touching_pairs(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
-                       obj: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Pairs ``(b, q, s)`` whose surfaces are within ``contact_margin`` (source ``s >= N``: a wall), their
-        contact frame (``normal``, ``tangent``, ``arm``) and trunk features ``[P, PAIR_FEATURES]``."""
+    def pair_geometry(self, q: torch.Tensor, ctx: dict[str, torch.Tensor],
+                      obj: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Every broad-phase pair ``(b, q, s)`` (source ``s >= N``: a wall), the source's pose (``s_pos``,
+        ``s_cos``, ``s_sin``) and the contact geometry ``geo`` (``contact.pair_contact``: gap, normal, arm)."""
         N = q.shape[1]
-        rho, omega, cos, sin = obj["rho"], obj["omega"], obj["cos"], obj["sin"]
+        cos, sin = obj["cos"], obj["sin"]
         pos = q[..., :2]
-        b, qi, si = self.candidates(pos, rho, ctx)
+        b, qi, si = self.candidates(pos, obj["rho"], ctx)
         obj_s, is_wall, wall = si.clamp(max=N - 1), si >= N, (si - N).clamp(min=0)
         q_pos = pos[b, qi]
         on_wall = torch.stack([torch.where(wall < 2, q_pos[:, 0], (wall == 3).float()),
@@ -174,6 +229,19 @@ class PhyreForce(nn.Module):
         s_kind = torch.where(is_wall, 2 + wall, (s_radius > 0).long())  # 0 SDF grid, 1 disc, 2-5 walls
         geo = self.contact(q_pos, cos[b, qi], sin[b, qi], b, qi, s_pos, s_cos, s_sin, s_kind, s_radius,
                            ctx["grid_id"][b, obj_s], ctx)
+        return {"b": b, "q": qi, "s": si, "obj_s": obj_s, "is_wall": is_wall, "q_pos": q_pos, "s_pos": s_pos,
+                "s_cos": s_cos, "s_sin": s_sin, "zero": zero, "geo": geo}
+
+    def touching_pairs(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
+                       obj: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Pairs ``(b, q, s)`` whose surfaces are within ``contact_margin`` (source ``s >= N``: a wall), their
+        contact frame (``normal``, ``tangent``, ``arm``) and trunk features ``[P, PAIR_FEATURES]``."""
+        rho, omega, cos, sin = obj["rho"], obj["omega"], obj["cos"], obj["sin"]
+        g = self.pair_geometry(q, ctx, obj)
+        if self.cfg.project_contacts:  # Verlet projects the very positions it last evaluated forces at
+            self._geometry = (q, ctx, g)
+        b, qi, si, obj_s, is_wall, zero, geo = g["b"], g["q"], g["s"], g["obj_s"], g["is_wall"], g["zero"], g["geo"]
+        q_pos, s_pos, s_cos, s_sin = g["q_pos"], g["s_pos"], g["s_cos"], g["s_sin"]
         near = geo["gap"] < self.cfg.contact_margin  # narrow phase
         b, qi, si, obj_s, is_wall, zero = b[near], qi[near], si[near], obj_s[near], is_wall[near], zero[near]
         q_pos, s_pos, s_cos, s_sin = q_pos[near], s_pos[near], s_cos[near], s_sin[near]
@@ -273,6 +341,10 @@ class PhyreSimulator(LearnedSimulator):
 
     def rollout(self, q0, qd0, ctx, times):
         return super().rollout(q0, qd0, self.prepare(ctx, q0), times)
+
+    def overlap(self, q: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``[B]`` deepest overlap (scene units) of a movable object over the frames of ``q`` ``[B, T, N, 3]``."""
+        return self.force.overlap(q, self.prepare(ctx, q[:, 0]))
 
     def simulate(self, traj, frames=None, start=0):
         # padding objects must not act as sources: the force model reads them from ctx

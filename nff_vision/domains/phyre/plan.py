@@ -107,20 +107,22 @@ def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
 
 def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, analytic: str = "touching",
                      window: int = PlanConfig.touch_window,
-                     tolerance: float = PlanConfig.touch_tolerance_px) -> dict[str, np.ndarray]:
+                     tolerance: float = PlanConfig.touch_tolerance_px, overlap: bool = False) -> dict[str, np.ndarray]:
     """Everything planning reads from the NFF-predicted rollouts of a ``bridge.CandidateScene``'s valid
     candidates: ``index`` ``[V]`` into ``scene.actions``, the goal objects' ``gap`` ``[V, T]`` (px),
     ``finite`` ``[V]`` and one ``score_<scorer>`` ``[V]`` per scorer (higher is better; a diverged rollout
-    scores -inf). ``analytic``, ``window`` and ``tolerance`` choose the analytic order (``PlanConfig``)."""
+    scores -inf). ``analytic``, ``window`` and ``tolerance`` choose the analytic order (``PlanConfig``);
+    ``overlap`` adds ``overlap_px`` ``[V]`` (``api.predict_states``)."""
     bank = BankBuilder()
     st = candidate_states(scene, bank, task_id)
     if len(st["index"]) == 0:
         return {"index": st["index"], "gap": np.zeros((0, FRAMES)), "finite": np.zeros(0, bool)}
-    pred = predict_states(nff, st, bank, FRAMES, batch=batch, allow_nonfinite=True)
+    pred = predict_states(nff, st, bank, FRAMES, batch=batch, allow_nonfinite=True, overlap=overlap)
     b = bank.build()
     gap = goal_gap(b, st["obj_id"], st["color"][0], pred["com"], pred["rotation"])
     out = {"index": st["index"], "gap": gap, "finite": pred["finite"],
-           "score_analytic": ANALYTIC_ORDERS[analytic](gap, window, tolerance)}
+           "score_analytic": ANALYTIC_ORDERS[analytic](gap, window, tolerance),
+           **({"overlap_px": pred["overlap_px"]} if overlap else {})}
     if classifier is not None:
         classifier.attach(b)
         out["score_classifier"] = classifier.predict(torch.from_numpy(st["obj_id"]),

@@ -1,0 +1,310 @@
+"""A fixed development benchmark for PHYRE planning: real outcomes computed once, any model judged in minutes.
+
+A benchmark file holds, for a fixed set of test tasks, the valid candidates among the first ``candidates``
+actions of phyre's cache and the real simulator's status of every one of them. Judging a model then needs
+no simulator beyond placing the candidates (phyre's own validity check): the model scores every valid
+candidate, and the AUCCESS of its planned order is counted offline exactly as ``phyre.Evaluator`` counts a
+plan, since every status is known. Because the outcomes are fixed, two models (or two test-time settings of
+one model) are compared task by task: paired differences with their standard errors.
+
+Layout of a benchmark file (``.npz``, no pickles; ``FORMAT`` versioned):
+
+=============  ==============  ======================================================================
+field          shape / dtype   meaning
+=============  ==============  ======================================================================
+format         [] i8           ``FORMAT``
+setup, fold    [] str, [] i8   the phyre evaluation setup and fold the tasks come from
+candidates     [] i8           the first K actions of the 100k cache were placed
+tasks          [S] str         task ids, e.g. ``00010:021``
+offsets        [S + 1] i8      the valid candidates of task s are rows ``offsets[s]:offsets[s+1]``
+index          [V] i4          position of each valid candidate in the cache
+status         [V] i1          its real status (1 solved, -1 not solved)
+=============  ==============  ======================================================================
+
+A scoring run writes one ``.npz`` per task into a directory (atomic, so it resumes and shards): the
+candidates' scores, predicted goal gaps and the largest predicted overlap between objects.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ...io import DataFileError, atomic_path, read_npz, write_json
+from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+from . import plan
+
+FORMAT = 1
+FIELDS = ("format", "setup", "fold", "candidates", "tasks", "offsets", "index", "status")
+
+
+@dataclasses.dataclass
+class BenchConfig:
+    """Which tasks: the test tasks after the first ``skip_per_template`` of each template, the next
+    ``tasks_per_template`` of each (the default, tasks 21-30 of every cross-template test template of fold 1,
+    is 50 tasks)."""
+
+    setup: str = "ball_cross_template"
+    fold: int = 1
+    candidates: int = 1000
+    skip_per_template: int = 20
+    tasks_per_template: int = 10
+
+    def __post_init__(self) -> None:
+        if self.skip_per_template < 0 or self.tasks_per_template < 1 or not 1 <= self.candidates <= 100_000:
+            raise ValueError(f"skip_per_template={self.skip_per_template} (>= 0), tasks_per_template="
+                             f"{self.tasks_per_template} (>= 1), candidates={self.candidates} (1 to 100000)")
+
+
+@dataclasses.dataclass
+class Bench:
+    setup: str
+    fold: int
+    candidates: int
+    tasks: list[str]
+    offsets: np.ndarray
+    index: np.ndarray
+    status: np.ndarray
+
+    def task(self, s: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(index, status)`` of task ``s``'s valid candidates."""
+        sl = slice(self.offsets[s], self.offsets[s + 1])
+        return self.index[sl], self.status[sl]
+
+
+def choose_tasks(fold: dict, cfg: BenchConfig) -> list[str]:
+    """The benchmark's tasks of a ``get_fold`` result, template by template."""
+    per: dict[str, list[str]] = {}
+    for t in sorted(fold["test"]):
+        per.setdefault(t.split(":")[0], []).append(t)
+    lo, hi = cfg.skip_per_template, cfg.skip_per_template + cfg.tasks_per_template
+    return [t for group in per.values() for t in group[lo:hi]]
+
+
+def build(path: str | Path, cfg: BenchConfig, progress: bool = True) -> Bench:
+    """Places every task's candidates and simulates each valid one in the real simulator (status only)."""
+    from tqdm import tqdm
+
+    from .bridge import PhyreWorker
+    from .dataset import action_cache
+
+    index, status, offsets = [], [], [0]
+    with PhyreWorker() as w:
+        tasks = choose_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
+        cache = action_cache(w)[: cfg.candidates]
+        for task in tqdm(tasks, desc="real outcomes", disable=not progress):
+            handle, _, _ = w.init([task])
+            idx = np.flatnonzero(w.candidates(handle, 0, cache).valid)
+            st = np.concatenate([w.simulate(handle, 0, cache[idx[lo:lo + 500]], need_images=False).statuses
+                                 for lo in range(0, len(idx), 500)]) if len(idx) else np.zeros(0, np.int64)
+            index.append(idx.astype(np.int32))
+            status.append(st.astype(np.int8))
+            offsets.append(offsets[-1] + len(idx))
+    bench = Bench(cfg.setup, cfg.fold, cfg.candidates, tasks, np.array(offsets, np.int64),
+                  np.concatenate(index), np.concatenate(status))
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez_compressed(tmp, format=np.int64(FORMAT), setup=np.str_(cfg.setup), fold=np.int64(cfg.fold),
+                            candidates=np.int64(cfg.candidates), tasks=np.array(tasks), offsets=bench.offsets,
+                            index=bench.index, status=bench.status)
+    return bench
+
+
+def load(path: str | Path) -> Bench:
+    """A benchmark file, checked field by field; a bad one is named with what is wrong."""
+    d = read_npz(path, FIELDS)
+    if int(d["format"]) != FORMAT:
+        raise DataFileError(f"{path}: field 'format' is {int(d['format'])}; this version reads format {FORMAT}")
+    tasks, offsets, index, status = list(map(str, d["tasks"])), d["offsets"], d["index"], d["status"]
+    if len(offsets) != len(tasks) + 1 or offsets[0] != 0 or offsets[-1] != len(index) or np.any(np.diff(offsets) < 0):
+        raise DataFileError(f"{path}: field 'offsets' does not split the {len(index)} candidates into "
+                            f"{len(tasks)} tasks")
+    if len(status) != len(index) or not np.isin(status, (-1, 1)).all():
+        raise DataFileError(f"{path}: field 'status' must hold 1 or -1 for each of the {len(index)} candidates")
+    return Bench(str(d["setup"]), int(d["fold"]), int(d["candidates"]), tasks, offsets, index, status)
+
+
+def task_path(out: Path, task: str) -> Path:
+    return out / (task.replace(":", "-") + ".npz")
+
+
+def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, int] = (0, 1),
+          meta: dict | None = None, progress: bool = True, batch: int = 500) -> None:
+    """Scores every valid candidate of this shard's tasks with ``nff`` (and ``classifier``, or None) as
+    ``nff phyre plan`` does; one file per task (resumable). ``meta`` (models, settings) is kept in
+    ``run.json``, and a run only resumes with the same."""
+    from tqdm import tqdm
+
+    from .bridge import PhyreWorker
+    from .dataset import action_cache
+
+    out = Path(out_dir)
+    run = {"bench": {"setup": bench.setup, "fold": bench.fold, "candidates": bench.candidates, "tasks": bench.tasks},
+           **(meta or {})}
+    if (out / "run.json").exists():
+        old = json.loads((out / "run.json").read_text())
+        if old != json.loads(json.dumps(run)):
+            raise ValueError(f"{out / 'run.json'} holds a run of other models, settings or another benchmark; "
+                             "use another output directory")
+    else:
+        write_json(out / "run.json", run)
+    i, n = shard
+    todo = [s for s in range(len(bench.tasks))[i::n] if not task_path(out, bench.tasks[s]).exists()]
+    cfg = plan.PlanConfig()
+    with PhyreWorker() as w:
+        cache = action_cache(w)[: bench.candidates]
+        for s in tqdm(todo, desc=f"dev bench {i}/{n}", disable=not progress):
+            task = bench.tasks[s]
+            handle, _, _ = w.init([task])
+            scene = w.candidates(handle, 0, cache)
+            p = plan.predicted_scores(nff, classifier, scene, task, batch, cfg.analytic, cfg.touch_window,
+                                      cfg.touch_tolerance_px, overlap=True)
+            if not np.array_equal(p["index"], bench.task(s)[0]):
+                raise ValueError(f"task {task}: the valid candidates differ from the benchmark's; it was built with "
+                                 "another phyre or action cache")
+            with atomic_path(task_path(out, task), suffix=".npz") as tmp:
+                np.savez_compressed(tmp, **p)
+
+
+def read_run(bench: Bench, out_dir: str | Path) -> list[dict[str, np.ndarray]]:
+    out = Path(out_dir)
+    missing = [t for t in bench.tasks if not task_path(out, t).exists()]
+    if missing:
+        raise FileNotFoundError(f"{out}: {len(missing)} of {len(bench.tasks)} tasks are not scored yet "
+                                f"(e.g. {missing[:3]}); finish the run first")
+    return [read_npz(task_path(out, t), ("index", "gap", "finite", "score_analytic", "overlap_px"))
+            for t in bench.tasks]
+
+
+def planned_order(p: dict[str, np.ndarray], scorer: str, spread: float) -> np.ndarray:
+    return plan.spread_order(p[f"score_{scorer}"], plan.outcome_summary(p["gap"]), spread)
+
+
+def task_auccess(status: np.ndarray, order: np.ndarray) -> float:
+    """A task's own AUCCESS when its candidates are submitted in ``order`` (the mean over tasks is AUCCESS)."""
+    ev = Evaluator(["t"])
+    for s in attempts_in_order(status[order]):
+        ev.maybe_log_attempt(0, s)
+    return 100 * ev.get_auccess()
+
+
+def first_solving(status: np.ndarray, order: np.ndarray) -> int | None:
+    """The attempt (1-based) at which ``order`` first solves, None if not within ``MAX_TEST_ATTEMPTS``."""
+    log = attempts_in_order(status[order])
+    return len(log) if log and is_solved(log[-1]) else None
+
+
+def per_task(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> np.ndarray:
+    """``[S]`` each task's AUCCESS under the planned order of a scored run."""
+    return np.array([task_auccess(bench.task(s)[1], planned_order(p, scorer, spread)) for s, p in enumerate(runs)])
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
+    """``a - b`` over tasks: mean, standard error, tasks ahead and behind."""
+    d = np.asarray(a) - np.asarray(b)
+    return {"mean": float(d.mean()), "se": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan"),
+            "ahead": int((d > 0).sum()), "behind": int((d < 0).sum())}
+
+
+def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> dict:
+    """AUCCESS of the planned order, per template ROC AUC of the score, median first solving attempt, the
+    rate of predicted goal contact among real failures and real solutions, and the predicted overlap."""
+    from .api import roc_auc
+
+    auc = per_task(bench, runs, scorer, spread)
+    tol, win = plan.PlanConfig.touch_tolerance_px, plan.PlanConfig.touch_window
+    templates: dict[str, dict] = {}
+    firsts = []
+    for s, (task, p) in enumerate(zip(bench.tasks, runs)):
+        status = bench.task(s)[1]
+        t = templates.setdefault(task.split(":")[0], {"score": [], "y": [], "reached": [], "auccess": []})
+        t["score"].append(np.where(np.isfinite(p[f"score_{scorer}"]), p[f"score_{scorer}"], -1e9))
+        t["y"].append(status > 0)
+        t["reached"].append(reached(p["gap"], tol, win))
+        t["auccess"].append(auc[s])
+        firsts.append(first_solving(status, planned_order(p, scorer, spread)))
+    rows = {}
+    for name, t in templates.items():
+        y, r = np.concatenate(t["y"]), np.concatenate(t["reached"])
+        rows[name] = {"auccess": float(np.mean(t["auccess"])),
+                      "roc_auc": roc_auc(np.concatenate(t["score"]), y.astype(int)),
+                      "reached_if_solved": float(r[y].mean()) if y.any() else float("nan"),
+                      "reached_if_failed": float(r[~y].mean()) if (~y).any() else float("nan")}
+    solved = [f for f in firsts if f is not None]
+    out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()),
+           "auccess_se": float(auc.std(ddof=1) / np.sqrt(len(auc))) if len(auc) > 1 else float("nan"),
+           "solved_at_100": 100 * len(solved) / len(firsts),
+           "first_solving_median": float(np.median(solved)) if solved else float("nan"), "templates": rows}
+    if all("overlap_px" in p for p in runs):
+        depth = np.concatenate([p["overlap_px"] for p in runs])
+        out["overlap_px_median"], out["overlap_px_p95"] = float(np.median(depth)), float(np.percentile(depth, 95))
+    return out
+
+
+def reached(gap: np.ndarray, tolerance: float, window: int) -> np.ndarray:
+    """``[V]`` whether the predicted goal gaps ``[V, T]`` (px) stay within ``tolerance`` for ``window`` frames."""
+    near = np.nan_to_num(gap, nan=np.inf) <= tolerance
+    run = np.zeros(near.shape[0], np.int64)
+    best = np.zeros_like(run)
+    for k in range(near.shape[1]):
+        run = np.where(near[:, k], run + 1, 0)
+        best = np.maximum(best, run)
+    return best >= window
+
+
+def with_overrides(nff, overrides: list[str]):
+    """``nff`` with ``model.KEY=VALUE`` changes to its model config (the strict override path: an unknown key
+    or a wrong type fails by name), e.g. ``model.project_contacts=true``. ``model.gravity`` (in the config the
+    learned gravity's initial value) replaces the learned gravity."""
+    import torch
+
+    from ...config import apply_overrides
+
+    bad = [o for o in overrides if not o.startswith("model.")]
+    if bad:
+        raise ValueError(f"--set {bad}: only the NFF's model config can change at test time (model.KEY=VALUE)")
+    keys = [o[len("model."):] for o in overrides]
+    nff.force.cfg = apply_overrides(nff.force.cfg, keys, where="model")
+    if any(k.split("=")[0] == "gravity" for k in keys):
+        with torch.no_grad():
+            nff.force.gravity.fill_(nff.force.cfg.gravity)
+    return nff
+
+
+def compare(bench: Bench, named: list[tuple[str, str]]) -> dict:
+    """``report`` of each scored directory ``(name, dir)``, and each after the first as a paired difference
+    from the first."""
+    if len({n for n, _ in named}) != len(named):
+        raise ValueError(f"runs to compare need distinct names, got {[n for n, _ in named]}")
+    runs = [read_run(bench, d) for _, d in named]
+    res = {"bench": {"tasks": len(bench.tasks), "candidates": bench.candidates, "setup": bench.setup,
+                     "fold": bench.fold}, "runs": {}}
+    base = per_task(bench, runs[0])
+    for k, ((name, d), r) in enumerate(zip(named, runs)):
+        res["runs"][name] = {**report(bench, r), "dir": str(d),
+                             "settings": json.loads((Path(d) / "run.json").read_text())}
+        if k:
+            res["runs"][name]["paired_vs_first"] = paired(per_task(bench, r), base)
+    return res
+
+
+def format_report(res: dict) -> str:
+    """The comparison as Markdown tables."""
+    b = res["bench"]
+    lines = [f"{b['tasks']} tasks of {b['setup']} fold {b['fold']}, the first {b['candidates']} cache actions each",
+             "", "| run | AUCCESS ± SE | paired vs first ± SE (ahead / behind) | solved ≤ 100 (%) | first solving "
+             "attempt, median | overlap px, median / p95 |", "| --- | --- | --- | --- | --- | --- |"]
+    for d, r in res["runs"].items():
+        p = r.get("paired_vs_first")
+        pv = f"{p['mean']:+.2f} ± {p['se']:.2f} ({p['ahead']} / {p['behind']})" if p else "—"
+        ov = f"{r['overlap_px_median']:.1f} / {r['overlap_px_p95']:.1f}" if "overlap_px_median" in r else "—"
+        lines.append(f"| {d} | {r['auccess']:.2f} ± {r['auccess_se']:.2f} | {pv} | {r['solved_at_100']:.0f} | "
+                     f"{r['first_solving_median']:.0f} | {ov} |")
+    lines += ["", "| run | template | AUCCESS | ROC AUC | predicted goal reached: real solved / real failed |",
+              "| --- | --- | --- | --- | --- |"]
+    for d, r in res["runs"].items():
+        for t, row in r["templates"].items():
+            lines.append(f"| {d} | {t} | {row['auccess']:.1f} | {row['roc_auc']:.3f} | "
+                         f"{row['reached_if_solved']:.2f} / {row['reached_if_failed']:.2f} |")
+    return "\n".join(lines)

@@ -1,0 +1,93 @@
+"""Writes a PHYRE development-benchmark comparison into docs/RESULTS.md: nothing is typed in by hand.
+
+    .venv/bin/python scripts/phyre_devbench_results.py --run "shipped=runs/dev/ref" \
+        --run "projection=runs/dev/proj" --section phyre-devbench-projection [--log runs/dev/proj.log]
+
+Every ``--run NAME=DIR`` is a finished ``nff phyre devbench --out DIR`` scoring run of the same benchmark;
+the first is the reference the others are paired with (docs/preregistered.md says what each comparison
+decides). The JSON is kept under out/results/<section>.json.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import shlex
+import sys
+from pathlib import Path
+
+from nff_vision.domains.phyre import devbench
+from nff_vision.io import write_json
+from nff_vision.report import machine, named_runs, peak_rss_gib, publish
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", action="append", required=True, metavar="NAME=DIR",
+                    help="a scored run (repeatable); the first is the reference")
+    ap.add_argument("--bench", default=str(ROOT / "data/phyre/devbench_cross_fold1.npz"), help="the benchmark file")
+    ap.add_argument("--section", required=True, help="the <!-- NAME:begin/end --> block of --results to rewrite")
+    ap.add_argument("--log", action="append", default=[], metavar="NAME=TIME_LOG",
+                    help="a run's `/usr/bin/time -v` log, for its wall time and peak memory (repeatable)")
+    ap.add_argument("--nff", action="append", default=[], metavar="NAME=CKPT",
+                    help="a run's checkpoint (repeatable; checked against the run's record), to measure its "
+                         "overlap depth beside the real simulator's on --test-data")
+    ap.add_argument("--test-data", default=None, help="a dataset of real test rollouts for the overlap table")
+    ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help='"" = print only')
+    a = ap.parse_args()
+    runs = named_runs(a.run, "--run NAME=DIR")
+    bench = devbench.load(a.bench)
+    res = devbench.compare(bench, runs)
+    write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
+    cmd = "python scripts/phyre_devbench_results.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+    lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}` from these scoring runs:"]
+    for name, d in runs:
+        s = res["runs"][name]["settings"]
+        extra = " ".join(f"--set {x}" for x in s.get("set", []))
+        lines.append(f"- {name}: `nff phyre devbench --nff <checkpoint sha256 {s['nff'][:12]}…> --out {d}"
+                     f"{' ' + extra if extra else ''}`")
+    for name, log in named_runs(a.log, "--log NAME=TIME_LOG") if a.log else []:
+        text = Path(log).read_text() if Path(log).exists() else ""
+        wall = next((ln.split("): ")[-1] for ln in text.splitlines() if "Elapsed (wall clock)" in ln), "?")
+        peak = peak_rss_gib(log)
+        lines.append(f"- {name}: {wall} wall on one thread (other jobs shared the two cores), peak {peak:.2f} GiB"
+                     if peak else f"- {name}: no time log")
+    lines += ["", devbench.format_report(res)]
+    if a.nff and a.test_data:
+        lines += ["", *overlap_table(res, named_runs(a.nff, "--nff NAME=CKPT"), a.test_data)]
+    publish(a.results, a.section, lines)
+
+
+def overlap_table(res: dict, ckpts: list[tuple[str, str]], test_data: str) -> list[str]:
+    """Deepest overlap per rollout (px), predicted beside real, and the median centre error at 1 / 4 / 16 s, on
+    the real rollouts of ``test_data`` (frames 1 s apart)."""
+    import numpy as np
+
+    from nff_vision.core.checkpoint import fingerprint, load_model
+    from nff_vision.domains.phyre.api import evaluate_shard, overlap_shard
+    from nff_vision.domains.phyre.dataset import PhyreDataset
+
+    ds = PhyreDataset(test_data)
+    lines = [f"On the {ds.summary()['trajectories']} real rollouts of `{test_data}`: the deepest overlap of a "
+             "moving object per rollout (px; real: the simulator's states measured with the same contact "
+             "geometry), and the median centre error of the moving objects (px; \"nothing moves\" in brackets):",
+             "", "| run | overlap real, median / p95 | overlap predicted, median / p95 | centre error at 1 / 4 / 16 s |",
+             "| --- | --- | --- | --- |"]
+    for name, ckpt in ckpts:
+        settings = res["runs"][name]["settings"]
+        if fingerprint(ckpt) != settings["nff"]:
+            raise SystemExit(f"--nff {name}={ckpt}: not the checkpoint run {name} was scored with")
+        model = devbench.with_overrides(load_model(ckpt), settings.get("set", []))
+        parts = [overlap_shard(model, ds.shard(i)) for i in range(len(ds))]
+        real, pred = (np.concatenate([p[k] for p in parts]) for k in ("real", "predicted"))
+        errs = [evaluate_shard(model, ds.shard(i)) for i in range(len(ds))]
+        err, still = (np.nanmedian(np.concatenate([e[k] for e in errs]), 0) for k in ("center_err", "center_err_static"))
+        lines.append(f"| {name} | {np.median(real):.1f} / {np.percentile(real, 95):.1f} | "
+                     f"{np.median(pred):.1f} / {np.percentile(pred, 95):.1f} | "
+                     + " / ".join(f"{err[t]:.0f} ({still[t]:.0f})" for t in (1, 4, 16)) + " |")
+    return lines
+
+
+if __name__ == "__main__":
+    main()

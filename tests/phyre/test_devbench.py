@@ -1,0 +1,86 @@
+"""The fixed development benchmark: its offline count equals what planning submits to the real simulator."""
+import json
+
+import numpy as np
+import pytest
+
+from nff_vision.core.checkpoint import load_model
+from nff_vision.domains.phyre import devbench, plan
+from nff_vision.io import DataFileError
+from nff_vision.planning.protocol import attempts_in_order
+
+CANDIDATES = 150
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """A benchmark of the first test task of each cross-template test template, scored by the shipped NFF, and
+    the same tasks planned by ``nff phyre plan``'s code with the real simulator."""
+    root = tmp_path_factory.mktemp("devbench")
+    bench = devbench.build(root / "bench.npz", devbench.BenchConfig(candidates=CANDIDATES, skip_per_template=0,
+                                                                     tasks_per_template=1), progress=False)
+    nff = load_model("models/phyre/nff.pt")
+    devbench.score(bench, nff, None, root / "run", meta={"nff": "shipped"}, progress=False)
+    plan.run(root / "plan", nff, None, plan.PlanConfig(candidates=CANDIDATES, tasks_per_template=1), progress=False)
+    return root, bench
+
+
+def test_the_offline_count_submits_what_the_planner_submits_to_the_real_simulator(built):
+    root, bench = built
+    assert devbench.load(root / "bench.npz").tasks == bench.tasks and len(bench.tasks) == 5
+    runs = devbench.read_run(bench, root / "run")
+    per_task = devbench.per_task(bench, runs)
+    solved = 0
+    for s, (task, p) in enumerate(zip(bench.tasks, runs)):
+        record = json.loads(plan.task_file(root / "plan", task).read_text())
+        index, status = bench.task(s)
+        np.testing.assert_array_equal(p["index"], index)
+        offline = attempts_in_order(status[devbench.planned_order(p, "analytic", 1.0)])
+        assert offline == record["attempts"]["analytic"]
+        assert per_task[s] == pytest.approx(devbench.task_auccess(status, devbench.planned_order(p, "analytic", 1.0)))
+        solved += offline[-1] == 1
+    assert solved >= 1  # the check covers solved tasks, not only failures
+    merged = plan.merge(root / "plan")
+    assert float(per_task.mean()) == pytest.approx(merged["analytic"]["auccess"])
+
+
+def test_report_per_template_and_paired_differences_by_hand(built):
+    root, bench = built
+    res = devbench.compare(bench, [("shipped", root / "run")])
+    a = res["runs"]["shipped"]
+    assert set(a["templates"]) == {t.split(":")[0] for t in bench.tasks}
+    assert a["auccess"] == pytest.approx(np.mean([r["auccess"] for r in a["templates"].values()]))  # 1 task each
+    assert 0 <= a["overlap_px_median"] <= a["overlap_px_p95"] < 50
+    assert "| 00010 |" in devbench.format_report(res)
+    d = devbench.paired(np.array([1.0, 2.0, 3.0]), np.array([0.0, 2.0, 5.0]))
+    assert d["mean"] == pytest.approx(-1 / 3) and (d["ahead"], d["behind"]) == (1, 1)
+    assert d["se"] == pytest.approx(np.std([1.0, 0.0, -2.0], ddof=1) / np.sqrt(3))
+
+
+def test_a_scoring_run_resumes_only_with_the_same_models_and_settings(built):
+    root, bench = built
+    with pytest.raises(ValueError, match="other models, settings"):
+        devbench.score(bench, None, None, root / "run", meta={"nff": "another"}, progress=False)
+
+
+def test_a_corrupt_benchmark_file_is_named_with_its_field(built, tmp_path):
+    root, _ = built
+    d = dict(np.load(root / "bench.npz", allow_pickle=False))
+    d["status"] = np.zeros_like(d["status"])
+    np.savez(tmp_path / "bad.npz", **d)
+    with pytest.raises(DataFileError, match="bad.npz: field 'status'"):
+        devbench.load(tmp_path / "bad.npz")
+    d.pop("offsets")
+    np.savez(tmp_path / "short.npz", **d)
+    with pytest.raises(DataFileError, match="offsets"):
+        devbench.load(tmp_path / "short.npz")
+
+
+def test_test_time_overrides_go_through_the_strict_config_path():
+    nff = load_model("models/phyre/nff.pt")
+    devbench.with_overrides(nff, ["model.project_contacts=true", "model.gravity=-0.234"])
+    assert nff.force.cfg.project_contacts and float(nff.force.gravity) == pytest.approx(-0.234)
+    with pytest.raises(KeyError, match="project_contact"):
+        devbench.with_overrides(nff, ["model.project_contact=true"])
+    with pytest.raises(ValueError, match="only the NFF's model config"):
+        devbench.with_overrides(nff, ["train.epochs=3"])
