@@ -26,7 +26,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", action="append", required=True, metavar="NAME=DIR",
                     help="a scored run (repeatable); the first is the reference")
-    ap.add_argument("--bench", default=str(ROOT / "data/phyre/devbench_cross_fold1.npz"), help="the benchmark file")
+    ap.add_argument("--bench", default=str(devbench.DEFAULT), help="the benchmark file")
     ap.add_argument("--section", required=True, help="the <!-- NAME:begin/end --> block of --results to rewrite")
     ap.add_argument("--log", action="append", default=[], metavar="NAME=TIME_LOG",
                     help="a run's `/usr/bin/time -v` log, for its wall time and peak memory (repeatable)")

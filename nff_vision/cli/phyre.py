@@ -82,8 +82,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     d = v.add_parser("devbench", help="the fixed development benchmark: real outcomes cached once, a model's "
                                       "AUCCESS, ROC AUC and overlap in minutes, paired over tasks")
-    d.add_argument("--bench", default="data/phyre/devbench_cross_fold1.npz",
-                   help="the benchmark file (default: tasks 21-30 of each cross-template test template, fold 1)")
+    d.add_argument("--bench", default=None,
+                   help="the benchmark file (default: the repository's data/phyre/devbench_cross_fold1.npz, tasks "
+                        "21-30 of each cross-template test template of fold 1)")
     d.add_argument("--build", action="store_true",
                    help="(re)build --bench: place and really simulate every candidate of its tasks")
     d.add_argument("--nff", default="models/phyre/nff.pt", help="the NFF checkpoint to score with")
@@ -210,11 +211,12 @@ def _devbench(args: argparse.Namespace) -> None:
     from ..core.checkpoint import fingerprint, load_model
     from ..domains.phyre import devbench
 
+    path = args.bench or devbench.DEFAULT
     if args.build:
-        b = devbench.build(args.bench, devbench.BenchConfig())
-        print(f"wrote {args.bench}: {len(b.tasks)} tasks, {len(b.index)} valid candidates, "
+        b = devbench.build(path, devbench.BenchConfig())
+        print(f"wrote {path}: {len(b.tasks)} tasks, {len(b.index)} valid candidates, "
               f"{100 * (b.status > 0).mean():.1f} % solve")
-    bench = devbench.load(args.bench)
+    bench = devbench.load(path)
     if args.out:
         i, n = _shard(args.shard)
         nff = devbench.with_overrides(load_model(args.nff), args.set)

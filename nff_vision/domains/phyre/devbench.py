@@ -38,6 +38,7 @@ from . import plan
 
 FORMAT = 1
 FIELDS = ("format", "setup", "fold", "candidates", "tasks", "offsets", "index", "status")
+DEFAULT = Path(__file__).resolve().parents[3] / "data" / "phyre" / "devbench_cross_fold1.npz"  # in the repo
 
 
 @dataclasses.dataclass
