@@ -179,10 +179,7 @@ def _plan(args: argparse.Namespace) -> None:
     from ..domains.phyre.bridge import PhyreWorker
     from .common import report
 
-    try:
-        i, n = (int(x) for x in args.shard.split("/"))
-    except ValueError:
-        raise ValueError(f"--shard {args.shard!r}: expected i/n, e.g. 0/2") from None
+    i, n = _shard(args.shard)
     if not args.merge:
         cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
                               tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic,
@@ -229,12 +226,13 @@ def _devbench(args: argparse.Namespace) -> None:
 
 
 def _shard(spec: str) -> tuple[int, int]:
+    """``--shard i/n`` as ``(i, n)``; a bad one fails by name (the CLI prints it as an error)."""
     try:
         i, n = (int(x) for x in spec.split("/"))
     except ValueError:
-        raise SystemExit(f"--shard {spec!r}: expected i/n, e.g. 0/2") from None
+        raise ValueError(f"--shard {spec!r}: expected i/n, e.g. 0/2") from None
     if not 0 <= i < n:
-        raise SystemExit(f"--shard {spec!r}: need 0 <= i < n")
+        raise ValueError(f"--shard {spec!r}: need 0 <= i < n")
     return i, n
 
 

@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from ...io import DataFileError, atomic_path, read_npz, write_json
-from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+from ...planning.protocol import Evaluator, attempts_in_order, is_solved
 from . import plan
+from .goal import goal_reached
 
 FORMAT = 1
 FIELDS = ("format", "setup", "fold", "candidates", "tasks", "offsets", "index", "status")
@@ -191,7 +192,7 @@ def task_auccess(status: np.ndarray, order: np.ndarray) -> float:
 
 
 def first_solving(status: np.ndarray, order: np.ndarray) -> int | None:
-    """The attempt (1-based) at which ``order`` first solves, None if not within ``MAX_TEST_ATTEMPTS``."""
+    """The attempt (1-based) at which ``order`` first solves, None if not within the protocol's 100 attempts."""
     log = attempts_in_order(status[order])
     return len(log) if log and is_solved(log[-1]) else None
 
@@ -213,7 +214,8 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
     rate of predicted goal contact among real failures and real solutions, and the predicted overlap."""
     from .api import roc_auc
 
-    auc = per_task(bench, runs, scorer, spread)
+    orders = [planned_order(p, scorer, spread) for p in runs]
+    auc = np.array([task_auccess(bench.task(s)[1], o) for s, o in enumerate(orders)])
     tol, win = plan.PlanConfig.touch_tolerance_px, plan.PlanConfig.touch_window
     templates: dict[str, dict] = {}
     firsts = []
@@ -222,9 +224,9 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
         t = templates.setdefault(task.split(":")[0], {"score": [], "y": [], "reached": [], "auccess": []})
         t["score"].append(np.where(np.isfinite(p[f"score_{scorer}"]), p[f"score_{scorer}"], -1e9))
         t["y"].append(status > 0)
-        t["reached"].append(reached(p["gap"], tol, win))
+        t["reached"].append(goal_reached(p["gap"], win, tol))
         t["auccess"].append(auc[s])
-        firsts.append(first_solving(status, planned_order(p, scorer, spread)))
+        firsts.append(first_solving(status, orders[s]))
     rows = {}
     for name, t in templates.items():
         y, r = np.concatenate(t["y"]), np.concatenate(t["reached"])
@@ -237,21 +239,10 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
            "auccess_se": float(auc.std(ddof=1) / np.sqrt(len(auc))) if len(auc) > 1 else float("nan"),
            "solved_at_100": 100 * len(solved) / len(firsts),
            "first_solving_median": float(np.median(solved)) if solved else float("nan"), "templates": rows}
-    if all("overlap_px" in p for p in runs):
-        depth = np.concatenate([p["overlap_px"] for p in runs])
-        out["overlap_px_median"], out["overlap_px_p95"] = float(np.median(depth)), float(np.percentile(depth, 95))
+    depth = np.concatenate([p["overlap_px"] for p in runs])
+    out["overlap_px_median"], out["overlap_px_p95"] = float(np.median(depth)), float(np.percentile(depth, 95))
+    out["per_task_auccess"] = auc.tolist()
     return out
-
-
-def reached(gap: np.ndarray, tolerance: float, window: int) -> np.ndarray:
-    """``[V]`` whether the predicted goal gaps ``[V, T]`` (px) stay within ``tolerance`` for ``window`` frames."""
-    near = np.nan_to_num(gap, nan=np.inf) <= tolerance
-    run = np.zeros(near.shape[0], np.int64)
-    best = np.zeros_like(run)
-    for k in range(near.shape[1]):
-        run = np.where(near[:, k], run + 1, 0)
-        best = np.maximum(best, run)
-    return best >= window
 
 
 def with_overrides(nff, overrides: list[str]):
@@ -281,12 +272,12 @@ def compare(bench: Bench, named: list[tuple[str, str]]) -> dict:
     runs = [read_run(bench, d) for _, d in named]
     res = {"bench": {"tasks": len(bench.tasks), "candidates": bench.candidates, "setup": bench.setup,
                      "fold": bench.fold}, "runs": {}}
-    base = per_task(bench, runs[0])
     for k, ((name, d), r) in enumerate(zip(named, runs)):
         res["runs"][name] = {**report(bench, r), "dir": str(d),
                              "settings": json.loads((Path(d) / "run.json").read_text())}
         if k:
-            res["runs"][name]["paired_vs_first"] = paired(per_task(bench, r), base)
+            first = res["runs"][named[0][0]]["per_task_auccess"]
+            res["runs"][name]["paired_vs_first"] = paired(res["runs"][name]["per_task_auccess"], first)
     return res
 
 

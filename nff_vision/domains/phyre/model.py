@@ -149,7 +149,7 @@ class PhyreForce(nn.Module):
         an object in several overlaps moves by their mean. The network still decides restitution and friction
         before objects meet; this only forbids passing through (a predicted touch is then a real touch)."""
         B, N = q.shape[:2]
-        last = getattr(self, "_geometry", None)
+        last = self._geometry
         if last is not None and last[0] is q and last[1] is ctx:
             g = last[2]  # the geometry of the force evaluation at these very positions
         else:
