@@ -25,8 +25,13 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", action="append", required=True, metavar="NAME=DIR",
-                    help="a scored run (repeatable); the first is the reference")
+                    help="a scored run (repeatable; DIR1+DIR2: the ensemble of those runs); the first is the "
+                         "reference")
     ap.add_argument("--bench", default=str(devbench.DEFAULT), help="the benchmark file")
+    ap.add_argument("--unseen-beyond", default=None, metavar="BENCH",
+                    help="also compare on the tasks of --bench that this (earlier) benchmark does not hold")
+    ap.add_argument("--pair", action="append", default=[], metavar="A:B",
+                    help="also the paired difference of run A minus run B (repeatable)")
     ap.add_argument("--section", required=True, help="the <!-- NAME:begin/end --> block of --results to rewrite")
     ap.add_argument("--log", action="append", default=[], metavar="NAME=TIME_LOG",
                     help="a run's `/usr/bin/time -v` log, for its wall time and peak memory (repeatable)")
@@ -36,7 +41,7 @@ def main() -> None:
     ap.add_argument("--test-data", default=None, help="a dataset of real test rollouts for the overlap table")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help='"" = print only')
     a = ap.parse_args()
-    runs = named_runs(a.run, "--run NAME=DIR")
+    runs = [(n, d.split("+") if "+" in d else d) for n, d in named_runs(a.run, "--run NAME=DIR")]
     bench = devbench.load(a.bench)
     res = devbench.compare(bench, runs)
     write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
@@ -44,7 +49,11 @@ def main() -> None:
     lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}` from these scoring runs:"]
     for name, d in runs:
         s = res["runs"][name]["settings"]
-        extra = " ".join(f"--set {x}" for x in s.get("set", []))
+        if "ensemble" in s:
+            lines.append(f"- {name}: the ensemble of {' + '.join(d)} (their vote, `devbench.ensemble`)")
+            continue
+        extra = " ".join([f"--set {x}" for x in s.get("set", [])]
+                         + ([f"--jitter-px {s['jitter']['px']} --jitter-seed {s['jitter']['seed']}"] if "jitter" in s else []))
         lines.append(f"- {name}: `nff phyre devbench --nff <checkpoint sha256 {s['nff'][:12]}…> --out {d}"
                      f"{' ' + extra if extra else ''}`")
     for name, log in named_runs(a.log, "--log NAME=TIME_LOG") if a.log else []:
@@ -54,6 +63,18 @@ def main() -> None:
         lines.append(f"- {name}: {wall} wall on one thread (other jobs shared the two cores), peak {peak:.2f} GiB"
                      if peak else f"- {name}: no time log")
     lines += ["", devbench.format_report(res)]
+    pairs = [tuple(p.split(":", 1)) for p in a.pair]
+    if pairs:
+        lines += ["", devbench.paired_table(res, pairs)]
+    if a.unseen_beyond:
+        rest = bench.without(devbench.load(a.unseen_beyond))
+        sub = devbench.compare(rest, runs)
+        res["unseen"] = sub
+        write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
+        lines += ["", f"The same on the {len(rest.tasks)} tasks that `{a.unseen_beyond}` does not hold (before these "
+                  "runs, no decision had seen them):", "", devbench.format_report(sub)]
+        if pairs:
+            lines += ["", devbench.paired_table(sub, pairs)]
     if a.nff and a.test_data:
         lines += ["", *overlap_table(res, named_runs(a.nff, "--nff NAME=CKPT"), a.test_data)]
     publish(a.results, a.section, lines)

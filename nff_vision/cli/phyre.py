@@ -83,18 +83,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d = v.add_parser("devbench", help="the fixed development benchmark: real outcomes cached once, a model's "
                                       "AUCCESS, ROC AUC and overlap in minutes, paired over tasks")
     d.add_argument("--bench", default=None,
-                   help="the benchmark file (default: the repository's data/phyre/devbench_cross_fold1.npz, tasks "
-                        "21-30 of each cross-template test template of fold 1)")
+                   help="the benchmark file (default: the repository's data/phyre/devbench_cross_fold1_150.npz, "
+                        "tasks 21-50 of each cross-template test template of fold 1)")
     d.add_argument("--build", action="store_true",
                    help="(re)build --bench: place and really simulate every candidate of its tasks")
     d.add_argument("--nff", default="models/phyre/nff.pt", help="the NFF checkpoint to score with")
-    d.add_argument("--set", nargs="*", default=[], metavar="model.KEY=VALUE",
-                   help="test-time changes to the NFF's model config, e.g. model.project_contacts=true")
+    d.add_argument("--set", nargs="*", default=[], metavar="SECTION.KEY=VALUE",
+                   help="model.KEY=VALUE: test-time changes to the NFF's model config, e.g. "
+                        "model.project_contacts=true; bench.KEY=VALUE: which tasks --build takes (BenchConfig: "
+                        "setup, fold, candidates, skip_per_template, tasks_per_template)")
     d.add_argument("--out", default=None, help="score into this directory, one file per task (resumable)")
+    d.add_argument("--jitter-px", type=float, default=0.0,
+                   help="roll out from initial states whose movable objects are moved by Gaussian noise of this "
+                        "standard deviation (px per axis; default 0: as planned), one member of an ensemble "
+                        "over initial states")
+    d.add_argument("--jitter-seed", type=int, default=0, help="seed of --jitter-px's noise (with the task id)")
     d.add_argument("--shard", default="0/1", help="i/n: score every n-th task from the i-th")
     d.add_argument("--report", nargs="*", default=None, metavar="DIR",
-                   help="report these scored directories; each after the first also as a paired difference "
-                        "from the first")
+                   help="report these scored directories (DIR1+DIR2: the ensemble of those runs, ranked by "
+                        "their vote); each after the first also as a paired difference from the first")
     d.add_argument("--json", default=None, help="write the report here")
     d.set_defaults(func=_devbench)
 
@@ -208,9 +215,15 @@ def _devbench(args: argparse.Namespace) -> None:
     from ..core.checkpoint import fingerprint, load_model
     from ..domains.phyre import devbench
 
+    from ..config import apply_overrides
+
     path = args.bench or devbench.DEFAULT
+    bench_set = [o[len("bench."):] for o in args.set if o.startswith("bench.")]
+    args.set = [o for o in args.set if not o.startswith("bench.")]
+    if bench_set and not args.build:
+        raise ValueError(f"--set bench.{bench_set[0]}: the benchmark's tasks are chosen when it is built (--build)")
     if args.build:
-        b = devbench.build(path, devbench.BenchConfig())
+        b = devbench.build(path, apply_overrides(devbench.BenchConfig(), bench_set, where="bench"))
         print(f"wrote {path}: {len(b.tasks)} tasks, {len(b.index)} valid candidates, "
               f"{100 * (b.status > 0).mean():.1f} % solve")
     bench = devbench.load(path)
@@ -218,9 +231,12 @@ def _devbench(args: argparse.Namespace) -> None:
         i, n = _shard(args.shard)
         nff = devbench.with_overrides(load_model(args.nff), args.set)
         meta = {"nff": fingerprint(args.nff), "set": sorted(args.set)}
-        devbench.score(bench, nff, None, args.out, (i, n), meta)
+        if args.jitter_px:
+            meta["jitter"] = {"px": args.jitter_px, "seed": args.jitter_seed}
+        devbench.score(bench, nff, None, args.out, (i, n), meta, jitter_px=args.jitter_px,
+                       jitter_seed=args.jitter_seed)
     if args.report:
-        res = devbench.compare(bench, [(d, d) for d in args.report])
+        res = devbench.compare(bench, [(d, d.split("+") if "+" in d else d) for d in args.report])
         print(devbench.format_report(res))
         _write(args.json, res)
 

@@ -40,6 +40,24 @@ def gather_pairs(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.
     return b, q, s
 
 
+def reverse_pairs(b: torch.Tensor, q: torch.Tensor, s: torch.Tensor, n: int, eligible: torch.Tensor) -> torch.Tensor:
+    """``[P]`` for every pair ``(b, q, s)`` (indices ``< n``) that is ``eligible`` ``[P]`` the position of its
+    reverse ``(b, s, q)`` in the list, and -1 where it is not eligible or has no reverse there."""
+    key = (b * n + q) * n + s
+    rkey = (b * n + s) * n + q
+    order = key.argsort()
+    pos = order[torch.searchsorted(key[order], rkey).clamp(max=max(len(key) - 1, 0))] if len(key) else key
+    found = eligible & (key[pos] == rkey) if len(key) else eligible
+    return torch.where(found, pos, torch.full_like(key, -1))
+
+
+def antisymmetric(f: torch.Tensor, rev: torch.Tensor) -> torch.Tensor:
+    """Pair forces ``f`` ``[P, D]`` made to obey Newton's third law: where a pair has a reverse (``rev`` ``[P]``
+    ``>= 0``, e.g. ``reverse_pairs``), ``(f - f[rev]) / 2``, so the two directions are equal and opposite; the
+    others unchanged."""
+    return torch.where((rev >= 0)[:, None], 0.5 * (f - f[rev.clamp(min=0)]), f)
+
+
 class DeepONetField(nn.Module):
     """Pairwise DeepONet force field (eq. 1).
 
@@ -137,7 +155,7 @@ class DeepONetField(nn.Module):
         index = torch.full(mask.shape, -1, dtype=torch.long, device=mask.device)
         index[b, q, s] = torch.arange(len(b), device=mask.device)
         f = self.out(prod.to(self.out.weight.dtype)).float()  # [P, out_dim] force of s on q
-        f = 0.5 * (f - f[index[b, s, q]])  # F_qs = -F_sq
+        f = antisymmetric(f, index[b, s, q])  # F_qs = -F_sq
         return f.new_zeros(B * N, f.shape[-1]).index_add_(0, b * N + q, f).view(B, N, -1)
 
 

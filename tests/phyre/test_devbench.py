@@ -63,6 +63,33 @@ def test_a_scoring_run_resumes_only_with_the_same_models_and_settings(built):
         devbench.score(bench, None, None, root / "run", meta={"nff": "another"}, progress=False)
 
 
+def test_an_ensemble_of_a_run_with_itself_plans_as_the_run(built):
+    root, bench = built
+    res = devbench.compare(bench, [("one", root / "run"), ("twice", [root / "run", root / "run"])])
+    assert res["runs"]["twice"]["per_task_auccess"] == res["runs"]["one"]["per_task_auccess"]
+    assert res["runs"]["twice"]["settings"]["ensemble"][0] == res["runs"]["one"]["settings"]
+    assert "| twice − one | +0.00 ± 0.00 | 0 / 0 |" in devbench.paired_table(res, [("twice", "one")])
+    with pytest.raises(KeyError, match="no run named 'three'"):
+        devbench.paired_table(res, [("three", "one")])
+
+
+def test_a_scored_run_serves_every_benchmark_of_its_tasks(built):
+    """Growing a benchmark keeps its scored tasks: a task's file does not depend on the others, and a
+    run.json written before 2026-12-19 (with the task list in it) is still the same run."""
+    root, bench = built
+    early = bench.select(bench.tasks[:2])
+    rest = bench.without(early)
+    assert rest.tasks == bench.tasks[2:]
+    np.testing.assert_array_equal(rest.task(0)[1], bench.task(2)[1])
+    run = json.loads((root / "run" / "run.json").read_text())
+    (root / "run" / "run.json").write_text(json.dumps({**run, "bench": {**run["bench"], "tasks": early.tasks}}))
+    devbench.score(rest, None, None, root / "run", meta={"nff": "shipped"}, progress=False)  # nothing left to score
+    a, b = devbench.compare(rest, [("r", root / "run")]), devbench.compare(bench, [("r", root / "run")])
+    assert a["runs"]["r"]["per_task_auccess"] == b["runs"]["r"]["per_task_auccess"][2:]
+    with pytest.raises(ValueError, match="not in the benchmark"):
+        bench.select(["00010:999"])
+
+
 def test_a_corrupt_benchmark_file_is_named_with_its_field(built, tmp_path):
     root, _ = built
     d = dict(np.load(root / "bench.npz", allow_pickle=False))

@@ -110,6 +110,35 @@ def test_goal_priority_ranks_reached_goals_by_frames_touching_not_by_overlap_dep
             plan.PlanConfig(**bad)
 
 
+def test_an_ensemble_ranks_by_its_members_votes_then_by_their_mean_priority():
+    from nff_vision.domains.phyre.goal import ensemble_priority, goal_priority
+
+    far, touch = np.full(8, 50.0), np.r_[np.full(4, 50.0), np.zeros(4)]
+    near = lambda px: np.r_[np.full(4, 50.0), np.full(4, px)]  # noqa: E731 - px short of touching at the end
+    one = np.stack([touch, near(10), touch, touch])  # member 1's gaps of candidates 0-3
+    two = np.stack([far, near(10), touch, near(8)])  # member 2's
+    score = ensemble_priority(np.stack([one, two]))
+    assert np.argsort(-score, kind="stable").tolist() == [2, 3, 0, 1]  # 2 votes; 1 vote, 8 px before 50 px; none
+    assert np.floor(score).tolist() == [1, 0, 2, 1]  # the tie-break never outweighs a vote
+    alone = np.stack([touch, near(3), near(30), touch[::-1], far])
+    np.testing.assert_array_equal(np.argsort(-ensemble_priority(alone[None]), kind="stable"),
+                                  np.argsort(-goal_priority(alone), kind="stable"))  # one member: its own order
+    no_rollout = ensemble_priority(np.stack([one, np.full_like(two, np.inf)]))  # member 2 diverged everywhere
+    assert np.floor(no_rollout).tolist() == [1, 0, 1, 1]
+
+
+def test_jittered_initial_states_move_only_movable_objects_by_the_given_spread():
+    K, N = 4000, 3
+    q = np.zeros((K, 1, N, 3))
+    st = {"q": q, "color": np.broadcast_to(np.array([6, 2, 1]), (K, N))}  # black (static), green, red
+    a = plan.jittered(st, 2.0, np.random.default_rng(0))
+    b = plan.jittered(st, 2.0, np.random.default_rng(0))
+    np.testing.assert_array_equal(a["q"], b["q"])  # seeded
+    assert not a["q"][:, 0, 0].any() and not a["q"][..., 2].any() and not q.any()  # static, angle, input untouched
+    moved = a["q"][:, 0, 1:, :2] * 256.0  # px
+    assert moved.std() == pytest.approx(2.0, rel=0.05) and abs(moved.mean()) < 0.1
+
+
 def test_spread_order_passes_over_near_copies_of_earlier_picks():
     reached, near_copy, other, far = np.r_[[50.0] * 8, [0.0] * 9], np.r_[[50.0] * 8, [0.5] * 9], \
         np.r_[[50.0] * 12, [0.0] * 5], np.full(17, 50.0)

@@ -27,7 +27,7 @@ import torch
 from torch import nn
 
 from ...core.dynamics import LearnedSimulator
-from ...core.force_field import DeepONetField
+from ...core.force_field import DeepONetField, antisymmetric, reverse_pairs
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
 from .data import ANGLE_SCALE, MIRROR
@@ -250,16 +250,10 @@ class IPhyreForce(nn.Module):
         Both directions of such a bond are in the pair list (its query and its source are both movable)."""
         b, qi, si = pr["b"], pr["q"], pr["s"]
         pick = (pr["kind"] > 0) & (movable[b, si] > 0)
-        idx = pick.nonzero(as_tuple=True)[0]
-        if not len(idx):
-            return a
-        key = (b[idx] * N + qi[idx]) * N + si[idx]
-        rev = (b[idx] * N + si[idx]) * N + qi[idx]
-        order = key.argsort()
-        pos = order[torch.searchsorted(key[order], rev).clamp(max=len(idx) - 1)]
-        if not torch.equal(key[pos], rev):
+        rev = reverse_pairs(b, qi, si, N, pick)
+        if bool((pick & (rev < 0)).any()):
             raise ValueError("a bond between two moving bodies lacks its reverse pair (is 'bond' symmetric?)")
-        return a.index_copy(0, idx, 0.5 * (a[idx] - a[idx[pos]]))
+        return antisymmetric(a, rev)
 
 
 class IPhyreSimulator(LearnedSimulator):

@@ -39,20 +39,23 @@ from .goal import goal_reached
 
 FORMAT = 1
 FIELDS = ("format", "setup", "fold", "candidates", "tasks", "offsets", "index", "status")
-DEFAULT = Path(__file__).resolve().parents[3] / "data" / "phyre" / "devbench_cross_fold1.npz"  # in the repo
+REPO_DATA = Path(__file__).resolve().parents[3] / "data" / "phyre"
+# the benchmark of record since 2026-12-19: tasks 21-50 of each test template (150); its first 50 tasks are
+# the first benchmark's, REPO_DATA / "devbench_cross_fold1.npz" (tasks 21-30, every result of 2026-12-18)
+DEFAULT = REPO_DATA / "devbench_cross_fold1_150.npz"
 
 
 @dataclasses.dataclass
 class BenchConfig:
     """Which tasks: the test tasks after the first ``skip_per_template`` of each template, the next
-    ``tasks_per_template`` of each (the default, tasks 21-30 of every cross-template test template of fold 1,
-    is 50 tasks)."""
+    ``tasks_per_template`` of each (the default, tasks 21-50 of every cross-template test template of fold 1,
+    is 150 tasks)."""
 
     setup: str = "ball_cross_template"
     fold: int = 1
     candidates: int = 1000
     skip_per_template: int = 20
-    tasks_per_template: int = 10
+    tasks_per_template: int = 30
 
     def __post_init__(self) -> None:
         if self.skip_per_template < 0 or self.tasks_per_template < 1 or not 1 <= self.candidates <= 100_000:
@@ -74,6 +77,23 @@ class Bench:
         """``(index, status)`` of task ``s``'s valid candidates."""
         sl = slice(self.offsets[s], self.offsets[s + 1])
         return self.index[sl], self.status[sl]
+
+    def select(self, tasks: list[str]) -> "Bench":
+        """The benchmark of these of its ``tasks``, in this order."""
+        pos = {t: s for s, t in enumerate(self.tasks)}
+        missing = [t for t in tasks if t not in pos]
+        if missing or not tasks:
+            raise ValueError(f"tasks {missing[:3]} are not in the benchmark" if missing else "no tasks selected")
+        keep = [pos[t] for t in tasks]
+        parts = [self.task(s) for s in keep]
+        offsets = np.cumsum([0] + [len(i) for i, _ in parts])
+        return Bench(self.setup, self.fold, self.candidates, list(tasks), offsets,
+                     np.concatenate([i for i, _ in parts]), np.concatenate([st for _, st in parts]))
+
+    def without(self, other: "Bench") -> "Bench":
+        """The benchmark of this one's tasks that ``other`` does not hold (e.g. the ones no decision has seen)."""
+        seen = set(other.tasks)
+        return self.select([t for t in self.tasks if t not in seen])
 
 
 def choose_tasks(fold: dict, cfg: BenchConfig) -> list[str]:
@@ -132,20 +152,26 @@ def task_path(out: Path, task: str) -> Path:
 
 
 def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, int] = (0, 1),
-          meta: dict | None = None, progress: bool = True, batch: int = 500) -> None:
+          meta: dict | None = None, progress: bool = True, batch: int = 500, jitter_px: float = 0.0,
+          jitter_seed: int = 0) -> None:
     """Scores every valid candidate of this shard's tasks with ``nff`` (and ``classifier``, or None) as
     ``nff phyre plan`` does; one file per task (resumable). ``meta`` (models, settings) is kept in
-    ``run.json``, and a run only resumes with the same."""
+    ``run.json``, and a run only resumes with the same. A task's file does not depend on which other tasks
+    the benchmark holds, so a directory scored on a benchmark also serves (and is completed for) a larger one
+    of the same setup, fold and candidates. ``jitter_px``, ``jitter_seed``: rollouts from jittered initial
+    states (``plan.predicted_scores``), one member of an ensemble over initial states."""
     from tqdm import tqdm
 
     from .bridge import PhyreWorker
     from .dataset import action_cache
 
+    if not jitter_px >= 0:  # NaN too
+        raise ValueError(f"jitter_px={jitter_px}: need a standard deviation >= 0 px (0 = the planned states)")
     out = Path(out_dir)
-    run = {"bench": {"setup": bench.setup, "fold": bench.fold, "candidates": bench.candidates, "tasks": bench.tasks},
-           **(meta or {})}
+    run = {"bench": {"setup": bench.setup, "fold": bench.fold, "candidates": bench.candidates}, **(meta or {})}
     if (out / "run.json").exists():
         old = json.loads((out / "run.json").read_text())
+        old.get("bench", {}).pop("tasks", None)  # written by runs before 2026-12-19; the task list is not a setting
         if old != json.loads(json.dumps(run)):
             raise ValueError(f"{out / 'run.json'} holds a run of other models, settings or another benchmark; "
                              "use another output directory")
@@ -161,7 +187,8 @@ def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, 
             handle, _, _ = w.init([task])
             scene = w.candidates(handle, 0, cache)
             p = plan.predicted_scores(nff, classifier, scene, task, batch, cfg.analytic, cfg.touch_window,
-                                      cfg.touch_tolerance_px, overlap=True)
+                                      cfg.touch_tolerance_px, overlap=True, jitter_px=jitter_px,
+                                      jitter_seed=jitter_seed)
             if not np.array_equal(p["index"], bench.task(s)[0]):
                 raise ValueError(f"task {task}: the valid candidates differ from the benchmark's; it was built with "
                                  "another phyre or action cache")
@@ -169,7 +196,10 @@ def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, 
                 np.savez_compressed(tmp, **p)
 
 
-def read_run(bench: Bench, out_dir: str | Path) -> list[dict[str, np.ndarray]]:
+def read_run(bench: Bench, out_dir: str | Path | list) -> list[dict[str, np.ndarray]]:
+    """Every task's scores of a finished run; a list of run directories is their ``ensemble``."""
+    if isinstance(out_dir, (list, tuple)):
+        return ensemble([read_run(bench, d) for d in out_dir])
     out = Path(out_dir)
     missing = [t for t in bench.tasks if not task_path(out, t).exists()]
     if missing:
@@ -177,6 +207,32 @@ def read_run(bench: Bench, out_dir: str | Path) -> list[dict[str, np.ndarray]]:
                                 f"(e.g. {missing[:3]}); finish the run first")
     return [read_npz(task_path(out, t), ("index", "gap", "finite", "score_analytic", "overlap_px"))
             for t in bench.tasks]
+
+
+def ensemble(members: list[list[dict[str, np.ndarray]]]) -> list[dict[str, np.ndarray]]:
+    """The runs of M models as one run whose analytic score is the members' vote (``goal.ensemble_priority``
+    with the planner's touching rule); its ``gap`` (for the spread and the reports) is the mean of the
+    members' gaps capped at ``plan.GAP_CAP_PX``, ``finite`` where any member is, ``overlap_px`` the largest."""
+    from .goal import ensemble_priority
+
+    cfg = plan.PlanConfig()
+    out = []
+    for parts in zip(*members):
+        if any(not np.array_equal(p["index"], parts[0]["index"]) for p in parts):
+            raise ValueError("the ensemble's runs scored different candidates (another benchmark or phyre?)")
+        gaps = np.stack([np.where(p["finite"][:, None], p["gap"], np.inf) for p in parts])  # [M, V, T]
+        out.append({"index": parts[0]["index"], "finite": np.any([p["finite"] for p in parts], 0),
+                    "gap": np.minimum(gaps, plan.GAP_CAP_PX).mean(0),
+                    "score_analytic": ensemble_priority(gaps, cfg.touch_window, cfg.touch_tolerance_px),
+                    "overlap_px": np.max([p["overlap_px"] for p in parts], 0)})
+    return out
+
+
+def run_settings(out_dir: str | Path | list) -> dict:
+    """A run's ``run.json``; an ensemble's lists its members'."""
+    if isinstance(out_dir, (list, tuple)):
+        return {"ensemble": [run_settings(d) for d in out_dir]}
+    return json.loads((Path(out_dir) / "run.json").read_text())
 
 
 def planned_order(p: dict[str, np.ndarray], scorer: str, spread: float) -> np.ndarray:
@@ -264,21 +320,33 @@ def with_overrides(nff, overrides: list[str]):
     return nff
 
 
-def compare(bench: Bench, named: list[tuple[str, str]]) -> dict:
-    """``report`` of each scored directory ``(name, dir)``, and each after the first as a paired difference
-    from the first."""
+def compare(bench: Bench, named: list[tuple[str, str | list]]) -> dict:
+    """``report`` of each scored directory ``(name, dir)`` (a list of directories: their ``ensemble``), and
+    each after the first as a paired difference from the first."""
     if len({n for n, _ in named}) != len(named):
         raise ValueError(f"runs to compare need distinct names, got {[n for n, _ in named]}")
     runs = [read_run(bench, d) for _, d in named]
     res = {"bench": {"tasks": len(bench.tasks), "candidates": bench.candidates, "setup": bench.setup,
                      "fold": bench.fold}, "runs": {}}
     for k, ((name, d), r) in enumerate(zip(named, runs)):
-        res["runs"][name] = {**report(bench, r), "dir": str(d),
-                             "settings": json.loads((Path(d) / "run.json").read_text())}
+        res["runs"][name] = {**report(bench, r), "dir": "+".join(map(str, d)) if isinstance(d, list) else str(d),
+                             "settings": run_settings(d)}
         if k:
             first = res["runs"][named[0][0]]["per_task_auccess"]
             res["runs"][name]["paired_vs_first"] = paired(res["runs"][name]["per_task_auccess"], first)
     return res
+
+
+def paired_table(res: dict, pairs: list[tuple[str, str]]) -> str:
+    """Markdown rows of the paired differences ``a - b`` of the ``compare`` runs named in ``pairs``."""
+    lines = ["| difference | paired ± SE | tasks ahead / behind |", "| --- | --- | --- |"]
+    for a, b in pairs:
+        missing = [n for n in (a, b) if n not in res["runs"]]
+        if missing:
+            raise KeyError(f"no run named {missing[0]!r}; runs: {sorted(res['runs'])}")
+        d = paired(res["runs"][a]["per_task_auccess"], res["runs"][b]["per_task_auccess"])
+        lines.append(f"| {a} − {b} | {d['mean']:+.2f} ± {d['se']:.2f} | {d['ahead']} / {d['behind']} |")
+    return "\n".join(lines)
 
 
 def format_report(res: dict) -> str:

@@ -118,5 +118,17 @@ def goal_priority(gap: np.ndarray, window: int = WINDOW, tolerance: float = TOLE
     return np.where(excess > 0, -1.0 - excess, 0.0) + touching
 
 
+def ensemble_priority(gaps: np.ndarray, window: int = WINDOW, tolerance: float = TOLERANCE_PX) -> np.ndarray:
+    """``[K]`` planning order (higher first) of M models' predicted gap series ``gaps`` ``[M, K, T]``: the
+    number of members whose rollout reaches the goal (``goal_reached``), ties broken by the members' mean
+    ``goal_priority`` (squashed into [0, 1) so that it never outweighs one vote). A non-finite member
+    counts as not reached."""
+    gaps = np.asarray(gaps, np.float64)
+    with np.errstate(invalid="ignore"):
+        votes = sum(goal_reached(g, window, tolerance) for g in gaps)
+        mean = np.mean([goal_priority(g, window, tolerance) for g in gaps], 0)
+    return votes + np.arctan(np.nan_to_num(mean, nan=-np.inf)) / np.pi + 0.5
+
+
 # PlanConfig.analytic: each maps (gap [K, T], window, tolerance) to [K] scores, higher first
 ANALYTIC_ORDERS = {"touching": goal_priority, "margin": lambda gap, window, tolerance: goal_score(gap, window)}

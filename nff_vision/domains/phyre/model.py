@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from ...core.dynamics import LearnedSimulator
+from ...core import force_field
 from ...core.force_field import DeepONetField
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
@@ -31,6 +32,7 @@ PROJECT_SLOP_PX = 1.0  # overlap tolerated by the non-penetration projection (th
 N_WALLS = contact.N_WALLS  # bottom, top, left, right
 PAIR_FEATURES = 20  # relative position, contact gap/normal/arm, contact velocity, both orientations
 FRICTION_LAWS = ("free", "coulomb")
+THIRD_LAWS = ("off", "force", "reduced")
 
 
 @dataclasses.dataclass
@@ -61,6 +63,17 @@ class PhyreNFFConfig:
     # ``PROJECT_SLOP_PX`` into another or into a wall is moved out along the contact normal and loses its
     # velocity into the contact; False = soft contacts only (every checkpoint before 2026-12-19)
     project_contacts: bool = False
+    # Newton's third law between movable objects (the contact forces of a pair equal and opposite, so the
+    # momentum a striker loses is what the struck object gains; both directions are evaluated whenever either
+    # is within ``contact_margin``; walls and static objects unchanged):
+    # "off": two independent evaluations (every checkpoint before 2026-12-19);
+    # "force": each network term is its query's acceleration, and the pair's force is the antisymmetric part
+    #   F = (m_q a_q<-s - m_s a_s<-q) / 2 (a light object struck by a heavy one can get many times the
+    #   network's term);
+    # "reduced": each network term is the pair's relative acceleration; their antisymmetric part
+    #   a = (a_q<-s - a_s<-q) / 2 is shared in inverse proportion to the masses, a_q = a m_s / (m_q + m_s)
+    #   (the force is the reduced mass times a), so no object gets more than the network's term
+    third_law: str = "off"
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -70,6 +83,10 @@ class PhyreNFFConfig:
             raise ValueError(f"friction must be one of {FRICTION_LAWS}, got {self.friction!r}")
         if not self.friction_max > 0:
             raise ValueError(f"friction_max must be > 0, got {self.friction_max}")
+        if isinstance(self.third_law, bool):  # written as a bool by the first run with it (2026-12-19)
+            self.third_law = "force" if self.third_law else "off"
+        if self.third_law not in THIRD_LAWS:
+            raise ValueError(f"third_law must be one of {THIRD_LAWS}, got {self.third_law!r}")
         if not self.accel_max >= 0:
             raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
 
@@ -92,6 +109,28 @@ def pair_acceleration(raw: torch.Tensor, normal: torch.Tensor, tangent: torch.Te
     else:
         f_t = raw[:, 1:2] * cfg.force_scale
     return f_n * normal + f_t * tangent
+
+
+def reverse_pairs(b: torch.Tensor, qi: torch.Tensor, si: torch.Tensor, n_objects: int, movable: torch.Tensor
+                  ) -> torch.Tensor:
+    """``[P]`` for every pair ``(b, q, s)`` the index of the pair ``(b, s, q)``, or -1 where the source is a
+    wall (``s >= n_objects``), a static object or has no reverse in the list."""
+    s_obj = si.clamp(max=n_objects - 1)
+    eligible = (si < n_objects) & (movable[b, s_obj] > 0)
+    return force_field.reverse_pairs(b, qi, si, n_objects + N_WALLS, eligible)
+
+
+def equal_and_opposite(a: torch.Tensor, m_q: torch.Tensor, m_s: torch.Tensor, rev: torch.Tensor, law: str
+                       ) -> torch.Tensor:
+    """``[P, 2]`` pair accelerations ``a`` of queries of mass ``m_q`` ``[P]`` (sources ``m_s``) made to obey
+    Newton's third law where a pair has a reverse (``rev >= 0``); elsewhere ``a`` is unchanged. ``law``
+    (``PhyreNFFConfig.third_law``): "force", each side's force is the antisymmetric part of ``m a`` of the two
+    directed evaluations; "reduced", the antisymmetric part of ``a`` is the relative acceleration, of which
+    the query takes the share ``m_s / (m_q + m_s)``."""
+    if law == "force":
+        return force_field.antisymmetric(a * m_q[:, None], rev) / m_q[:, None]
+    share = torch.where(rev >= 0, m_s / (m_q + m_s), torch.ones_like(m_q))
+    return force_field.antisymmetric(a, rev) * share[:, None]
 
 
 class PhyreForce(nn.Module):
@@ -237,12 +276,16 @@ class PhyreForce(nn.Module):
         """Pairs ``(b, q, s)`` whose surfaces are within ``contact_margin`` (source ``s >= N``: a wall), their
         contact frame (``normal``, ``tangent``, ``arm``) and trunk features ``[P, PAIR_FEATURES]``."""
         rho, omega, cos, sin = obj["rho"], obj["omega"], obj["cos"], obj["sin"]
+        N = q.shape[1]
         g = self.pair_geometry(q, ctx, obj)
         if self.cfg.project_contacts:  # Verlet projects the very positions it last evaluated forces at
             self._geometry = (q, ctx, g)
         b, qi, si, obj_s, is_wall, zero, geo = g["b"], g["q"], g["s"], g["obj_s"], g["is_wall"], g["zero"], g["geo"]
         q_pos, s_pos, s_cos, s_sin = g["q_pos"], g["s_pos"], g["s_cos"], g["s_sin"]
         near = geo["gap"] < self.cfg.contact_margin  # narrow phase
+        if self.cfg.third_law != "off":  # a pair of movable objects is kept in both directions or in neither
+            rev = reverse_pairs(b, qi, si, N, ctx["movable"])
+            near = near | ((rev >= 0) & near[rev.clamp(min=0)])
         b, qi, si, obj_s, is_wall, zero = b[near], qi[near], si[near], obj_s[near], is_wall[near], zero[near]
         q_pos, s_pos, s_cos, s_sin = q_pos[near], s_pos[near], s_cos[near], s_sin[near]
         n, arm, gap = geo["normal"][near], geo["arm"][near], geo["gap"][near, None] / self.cfg.contact_margin
@@ -257,7 +300,10 @@ class PhyreForce(nn.Module):
                               (v_rel * n).sum(-1, keepdim=True), (v_rel * tangent).sum(-1, keepdim=True),
                               cos[b, qi, None], sin[b, qi, None], q_omega[:, None], s_cos[:, None], s_sin[:, None],
                               s_omega[:, None], torch.where(is_wall, zero, rho[b, obj_s])[:, None]], -1)
-        return {"b": b, "q": qi, "s": si, "normal": n, "tangent": tangent, "arm": arm, "features": features}
+        out = {"b": b, "q": qi, "s": si, "normal": n, "tangent": tangent, "arm": arm, "features": features}
+        if self.cfg.third_law != "off":
+            out["rev"] = reverse_pairs(b, qi, si, N, ctx["movable"])
+        return out
 
     def contact_law(self, raw: torch.Tensor, pr: dict[str, torch.Tensor], obj: dict[str, torch.Tensor],
                     ctx: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -268,6 +314,9 @@ class PhyreForce(nn.Module):
         b, qi, n, arm = pr["b"], pr["q"], pr["normal"], pr["arm"]
         scale = self.cfg.force_scale
         a = pair_acceleration(raw, n, pr["tangent"], self.cfg)  # [P, 2]
+        if self.cfg.third_law != "off":
+            a = equal_and_opposite(a, ctx["area"][b, qi], ctx["area"][b, pr["s"].clamp(max=N - 1)], pr["rev"],
+                                   self.cfg.third_law)
         m_over_i = (ctx["area"] / ctx["inertia"])[b, qi]
         free_torque = saturate(raw[:, 2] * scale, self.cfg.accel_max) / obj["rho"][b, qi]
         alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0]) + free_torque

@@ -31,7 +31,7 @@ from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order
 from .api import predict_states
 from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
 from .refine import RefineConfig, observed_shard, refine
-from .states import BankBuilder, candidate_states
+from .states import SCENE, STATIC_COLORS, BankBuilder, candidate_states
 
 FRAMES = 17  # 1 s apart, phyre's full 1000-step simulation at stride 60
 SUBMIT_CHUNK = 20  # actions simulated per bridge call while submitting a ranking
@@ -107,14 +107,19 @@ def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
 
 def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, analytic: str = "touching",
                      window: int = PlanConfig.touch_window,
-                     tolerance: float = PlanConfig.touch_tolerance_px, overlap: bool = False) -> dict[str, np.ndarray]:
+                     tolerance: float = PlanConfig.touch_tolerance_px, overlap: bool = False,
+                     jitter_px: float = 0.0, jitter_seed: int = 0) -> dict[str, np.ndarray]:
     """Everything planning reads from the NFF-predicted rollouts of a ``bridge.CandidateScene``'s valid
     candidates: ``index`` ``[V]`` into ``scene.actions``, the goal objects' ``gap`` ``[V, T]`` (px),
     ``finite`` ``[V]`` and one ``score_<scorer>`` ``[V]`` per scorer (higher is better; a diverged rollout
     scores -inf). ``analytic``, ``window`` and ``tolerance`` choose the analytic order (``PlanConfig``);
-    ``overlap`` adds ``overlap_px`` ``[V]`` (``api.predict_states``)."""
+    ``overlap`` adds ``overlap_px`` ``[V]`` (``api.predict_states``). ``jitter_px`` > 0 rolls out from
+    initial states whose movable objects are moved by Gaussian noise of that standard deviation (px, per
+    axis; seeded by ``jitter_seed`` and the task): one member of an ensemble over initial states."""
     bank = BankBuilder()
     st = candidate_states(scene, bank, task_id)
+    if jitter_px > 0:
+        st = jittered(st, jitter_px, np.random.default_rng([jitter_seed, *map(int, task_id.split(":"))]))
     if len(st["index"]) == 0:
         return {"index": st["index"], "gap": np.zeros((0, FRAMES)), "finite": np.zeros(0, bool)}
     pred = predict_states(nff, st, bank, FRAMES, batch=batch, allow_nonfinite=True, overlap=overlap)
@@ -132,6 +137,14 @@ def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, ana
     for k in [k for k in out if k.startswith("score_")]:
         out[k][~pred["finite"] | ~np.isfinite(out[k])] = -np.inf
     return out
+
+
+def jittered(st: dict[str, np.ndarray], px: float, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """``candidate_states`` arrays with every movable object's frame-0 position moved by N(0, ``px``²) per axis."""
+    q = st["q"].copy()
+    movable = ~np.isin(st["color"], STATIC_COLORS)  # [K, N]
+    q[:, 0, :, :2] += rng.normal(0.0, px / SCENE, q[:, 0, :, :2].shape) * movable[..., None]
+    return {**st, "q": q}
 
 
 def best_first(score: np.ndarray) -> np.ndarray:
