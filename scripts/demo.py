@@ -32,7 +32,7 @@ from nff_vision.io import write_json
 from nff_vision.runtime import configure
 
 ROOT = Path(__file__).resolve().parents[1]
-KEYS = ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100")
+KEYS = ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100", "attempts_per_task")
 
 
 def shortened(exp, epochs: int, minutes: float):
@@ -47,6 +47,7 @@ def plan_and_report(out: Path, nff_ckpt: Path, clf_ckpt: Path, cfg: plan.PlanCon
         res = plan.merge(out, w)
     print(f"      {name}: {res['tasks']} held-out tasks, {res['valid_candidates_mean']:.0f} valid candidates each")
     report({k: v for k, v in res.items() if isinstance(v, dict) and "auccess" in v}, None, KEYS)
+    print(f"      {plan.ATTEMPTS_NOTE}")
     write_json(out.with_suffix(".json"), res)
     return res
 
@@ -54,12 +55,12 @@ def plan_and_report(out: Path, nff_ckpt: Path, clf_ckpt: Path, cfg: plan.PlanCon
 def main(argv: list[str] | None = None) -> None:
     configure()  # nff_vision.runtime: flush denormals
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="out/demo")
+    ap.add_argument("--out", default="out/demo", help="output folder (data, checkpoints, plans); default out/demo")
     ap.add_argument("--templates", type=int, default=5, help="training templates of cross fold 1")
-    ap.add_argument("--tasks-per-template", type=int, default=4)
-    ap.add_argument("--actions-per-task", type=int, default=10)
-    ap.add_argument("--nff-minutes", type=float, default=4.0)
-    ap.add_argument("--classifier-epochs", type=int, default=4)
+    ap.add_argument("--tasks-per-template", type=int, default=4, help="training tasks per template (default 4)")
+    ap.add_argument("--actions-per-task", type=int, default=10, help="simulated actions per training task (default 10)")
+    ap.add_argument("--nff-minutes", type=float, default=4.0, help="wall-time cap of the NFF training (default 4.0)")
+    ap.add_argument("--classifier-epochs", type=int, default=4, help="classifier training epochs (default 4)")
     ap.add_argument("--plan-tasks-per-template", type=int, default=2, help="held-out test tasks per test template")
     ap.add_argument("--candidates", type=int, default=300, help="first K actions of the 100k cache per task")
     a = ap.parse_args(argv)

@@ -206,8 +206,9 @@ def _plan(args: argparse.Namespace) -> None:
         return
     print(f"{res['tasks']} tasks, {res['valid_candidates_mean']:.0f} valid candidates each on average, "
           f"{res['wall_s_per_task']:.1f} s per task ({res['score_s_per_task']:.1f} s scoring)")
-    report({k: v for k, v in res.items() if isinstance(v, dict) and "auccess" in v}, None,
-           ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100"))
+    rankings = {k: v for k, v in res.items() if isinstance(v, dict) and "auccess" in v}
+    report(rankings, None, ("auccess", "auccess_phyre", "solved_at_1", "solved_at_100", "attempts_per_task"))
+    print(plan.ATTEMPTS_NOTE)
     _write(args.json, res)
 
 

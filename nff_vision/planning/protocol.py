@@ -63,6 +63,11 @@ class Evaluator:
         """Solved, or out of attempts: nothing more to submit for this task."""
         return self.solved_at[task_index] is not None or self.attempts[task_index] >= MAX_TEST_ATTEMPTS
 
+    def attempts_per_task(self) -> float:
+        """Mean valid attempts logged per task: below ``MAX_TEST_ATTEMPTS`` whenever a task was solved, since
+        a solved task takes no further attempts (phyre's own Evaluator warns about that; it is the protocol)."""
+        return sum(self.attempts) / max(len(self.task_ids), 1)
+
     def solved_within(self, k: int) -> float:
         return sum(s is not None and s <= k for s in self.solved_at) / max(len(self.task_ids), 1)
 

@@ -88,3 +88,16 @@ def test_missing_environment_says_how_to_create_it(monkeypatch, tmp_path):
     monkeypatch.setenv("NFF_PHYRE_PYTHON", str(tmp_path / "nope" / "python"))
     with pytest.raises(PhyreUnavailable, match="make setup"):
         PhyreWorker()
+
+
+def test_solved_tasks_use_fewer_attempts_without_phyre_alarm(capfd):
+    tasks = ["00000:000", "00000:001"]
+    idx = [0, 1, 1, 1]  # task 0 solved at once, task 1 at its third attempt
+    status = [1, -1, -1, 1]
+    ours = Evaluator(tasks)
+    for i, s in zip(idx, status):
+        ours.maybe_log_attempt(i, s)
+    assert ours.attempts_per_task() == 2.0
+    with PhyreWorker() as fresh:  # started here, so its stderr is the captured one
+        assert fresh.evaluator_auccess(tasks, np.array(idx), np.array(status)) == pytest.approx(ours.get_auccess())
+    assert "probably indicate" not in capfd.readouterr().err

@@ -356,6 +356,10 @@ def read_record(path: Path) -> dict:
     return rec
 
 
+ATTEMPTS_NOTE = ("attempts_per_task is below 100 where tasks were solved: a solved task takes no more attempts "
+                 "(the protocol, not a bug in the loop, whatever phyre's own Evaluator warns)")
+
+
 def merge(out_dir: str | os.PathLike, worker=None) -> dict:
     """AUCCESS per ranking from the task records of ``out_dir`` (all of the plan's tasks must be there);
     with a phyre ``worker``, also as ``phyre.Evaluator`` computes it, as a check."""
@@ -377,7 +381,7 @@ def merge(out_dir: str | os.PathLike, worker=None) -> dict:
                 log_i.append(k)
                 log_s.append(s)
         res[name] = {"auccess": 100 * ev.get_auccess(), "solved_at_100": 100 * ev.solved_within(MAX_TEST_ATTEMPTS),
-                     "solved_at_1": 100 * ev.solved_within(1)}
+                     "solved_at_1": 100 * ev.solved_within(1), "attempts_per_task": ev.attempts_per_task()}
         if worker is not None:
             res[name]["auccess_phyre"] = 100 * worker.evaluator_auccess(tasks, np.array(log_i), np.array(log_s))
     res["valid_candidates_mean"] = float(np.mean([r["valid"] for r in records]))
