@@ -11,7 +11,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="baselines and ablations of the paper, side by side")
     v = p.add_subparsers(dest="verb", required=True)
     t = v.add_parser("table", help="train/evaluate every comparison model (resumable) and rewrite its tables")
-    t.add_argument("--task", choices=["nbody", "iphyre"], required=True)
+    t.add_argument("--task", choices=["nbody", "iphyre"], required=True, help="which domain's comparison table")
     t.add_argument("--data", default=None, help="default: data/nbody, data/generated/iphyre")
     t.add_argument("--config", default=None, help="experiment whose training settings all share "
                    "(default: models/<task>/config.json)")
@@ -22,8 +22,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--minutes", type=float, default=10.0, help="training budget per model")
     t.add_argument("--plan", action="store_true", help="also plan: N-body, each model's Table 3 planner; "
                    "I-PHYRE, the NFF's Table A5 protocol for every baseline")
-    t.add_argument("--plan-n", type=int, default=200)
-    t.add_argument("--plan-cross-n", type=int, default=40)
+    t.add_argument("--plan-n", type=int, default=200, help="N-body --plan: within scenarios (default 200)")
+    t.add_argument("--plan-cross-n", type=int, default=40, help="N-body --plan: cross scenarios (default 40)")
     t.add_argument("--integrators", action="store_true", help="also the test-time integrator sweep of --ckpt")
     t.add_argument("--ckpt", default=None, help="N-body: the field for --integrators; I-PHYRE: the NFF row "
                    "(default: models/<task>/nff.pt)")
@@ -36,7 +36,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--runs", default=None, help="default: runs/bench/<task>")
     t.add_argument("--results", default=None, help="default: out/results/bench/<task>")
     t.add_argument("--render-only", action="store_true", help="only rewrite the tables from existing results")
-    t.add_argument("--doc", default="docs/RESULTS.md")
+    t.add_argument("--doc", default="docs/RESULTS.md",
+                   help="document whose marked blocks are rewritten (default docs/RESULTS.md)")
     t.set_defaults(func=_table)
 
 

@@ -9,7 +9,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     v = p.add_subparsers(dest="verb", required=True)
     i = v.add_parser("integrator", help="set the integrator a checkpoint is evaluated and planned with "
                                         "(its training integrator stays on record)")
-    i.add_argument("--ckpt", required=True)
+    i.add_argument("--ckpt", required=True, help="the checkpoint to change (rewritten atomically)")
     i.add_argument("--integrator", required=True, metavar="METHOD[:STEP]",
                    help="e.g. verlet:0.02 or adaptive:1e-6; 'trained' = the integrator it was trained with")
     i.add_argument("--out", default=None, help="where to write it (default: in place)")

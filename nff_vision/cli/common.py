@@ -44,11 +44,11 @@ def add_train_parser(verbs, help: str, data: str, out: str, config: str, example
     """The ``train`` verb every domain has (and any other model's training verb, ``name``): data and run
     directories, an experiment JSON, overrides, device, data-parallel processes."""
     t = verbs.add_parser(name, help=help)
-    t.add_argument("--data", default=data)
-    t.add_argument("--out", default=out)
+    t.add_argument("--data", default=data, help=f"dataset directory (default {data})")
+    t.add_argument("--out", default=out, help=f"run directory: checkpoints, log, resume state (default {out})")
     t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")
     t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"e.g. {example}")
-    t.add_argument("--device", default="cpu")
+    t.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
     t.add_argument("--procs", type=int, default=1,
                    help="data-parallel processes of one thread each (CPU; e.g. 2 on a 2-core machine)")
     t.set_defaults(func=func)

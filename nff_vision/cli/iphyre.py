@@ -11,52 +11,56 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     v = p.add_subparsers(dest="verb", required=True)
 
     g = v.add_parser("generate", help="play random elimination sequences: train/val/within/cross splits")
-    g.add_argument("--out", default="data/generated/iphyre")
-    g.add_argument("--splits", default="train,val,within,cross")
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--overwrite", action="store_true")
+    g.add_argument("--out", default="data/generated/iphyre", help="output directory (default data/generated/iphyre)")
+    g.add_argument("--splits", default="train,val,within,cross",
+                   help="comma-separated splits to play (default all four)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the random elimination sequences (default 0)")
+    g.add_argument("--overwrite", action="store_true", help="replace existing split files instead of keeping them")
     g.set_defaults(func=_generate)
 
     add_train_parser(v, "train the I-PHYRE NFF", "data/generated/iphyre", "runs/iphyre", "models/iphyre/config.json",
                      "train.epochs=10", _train)
 
     e = v.add_parser("evaluate", help="Table 1 I-PHYRE columns (within, cross) beside the constant-velocity baseline")
-    e.add_argument("--ckpt", default="models/iphyre/nff.pt")
-    e.add_argument("--data", default="data/generated/iphyre")
-    e.add_argument("--splits", default="within,cross")
+    e.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
+    e.add_argument("--data", default="data/generated/iphyre", help="dataset directory (default data/generated/iphyre)")
+    e.add_argument("--splits", default="within,cross", help="comma-separated splits to evaluate (default within,cross)")
     add_integrator_option(e, "the rollouts")
-    e.add_argument("--json", default=None)
+    e.add_argument("--json", default=None, help="also write the results here")
     e.set_defaults(func=_evaluate)
 
     pl = v.add_parser("plan", help="5-round interactive planning with refinement (Table A5)")
-    pl.add_argument("--ckpt", default="models/iphyre/nff.pt")
+    pl.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
     pl.add_argument("--out", default="runs/iphyre_plan", help="one record per game here (resumable)")
     pl.add_argument("--games", default="cross", help="cross, basic, or comma-separated game names")
-    pl.add_argument("--candidates", type=int, default=500)
-    pl.add_argument("--rounds", type=int, default=5)
-    pl.add_argument("--trials", type=int, default=20)
-    pl.add_argument("--refine-epochs", type=int, default=30)
+    pl.add_argument("--candidates", type=int, default=500,
+                    help="random elimination sequences ranked per round (default 500, the paper's)")
+    pl.add_argument("--rounds", type=int, default=5, help="attempts per game and trial (default 5)")
+    pl.add_argument("--trials", type=int, default=20, help="independent trials per game (default 20)")
+    pl.add_argument("--refine-epochs", type=int, default=30,
+                    help="fine-tuning passes over the observed plays after each failure (default 30)")
     pl.add_argument("--refine-fp32", action="store_true",
                     help="refine in fp32 (default bf16 matmuls, as the recorded runs; fp32 is far faster on CPUs "
                          "without native bf16)")
-    pl.add_argument("--step-size", type=float, default=0.0, help="integration step of planning rollouts (0 = the model's)")
+    pl.add_argument("--step-size", type=float, default=0.0,
+                    help="integration step of planning rollouts (0 = the model's)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th game from the i-th")
-    pl.add_argument("--seed", type=int, default=0)
-    pl.add_argument("--json", default=None)
+    pl.add_argument("--seed", type=int, default=0, help="seed of the candidates and the random variant (default 0)")
+    pl.add_argument("--json", default=None, help="also write the results here")
     pl.set_defaults(func=_plan)
 
     r = v.add_parser("rollout", help="picture: true (black) vs predicted (colour) paths of plays")
-    r.add_argument("--ckpt", default="models/iphyre/nff.pt")
+    r.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
     r.add_argument("--game", action="append", required=True, help="repeatable; a game name")
     r.add_argument("--actions", action="append", required=True,
                    help="repeatable, one per --game: elimination times per eliminable block, e.g. 0,1.2")
-    r.add_argument("--out", default="out/iphyre_rollout.png")
+    r.add_argument("--out", default="out/iphyre_rollout.png", help="picture to write (default out/iphyre_rollout.png)")
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("forces", help="force responses under controlled variations (Fig. A1)")
-    f.add_argument("--ckpt", default="models/iphyre/nff.pt")
-    f.add_argument("--out", default="out/iphyre_forces.png")
-    f.add_argument("--json", default=None)
+    f.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
+    f.add_argument("--out", default="out/iphyre_forces.png", help="picture to write (default out/iphyre_forces.png)")
+    f.add_argument("--json", default=None, help="also write the force responses here")
     f.set_defaults(func=_forces)
 
 

@@ -13,20 +13,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     v = p.add_subparsers(dest="verb", required=True)
 
     g = v.add_parser("generate", help="sample rollout datasets (paper default: 20 templates x 20 tasks x 30)")
-    g.add_argument("--setup", default="ball_cross_template")
-    g.add_argument("--fold", type=int, default=1)
+    g.add_argument("--setup", default="ball_cross_template", help="phyre eval setup (default ball_cross_template)")
+    g.add_argument("--fold", type=int, default=1, help="phyre fold, 0-9 (default 1)")
     g.add_argument("--split", choices=["train", "test"], default="train", help="train = phyre's train + dev tasks")
     g.add_argument("--out", default=None, help="default data/generated/phyre/<setup>_fold<fold>[_test]")
     g.add_argument("--templates", type=int, default=20, help="number of train/dev templates (0 = all)")
     g.add_argument("--template-ids", default="", help="comma-separated templates, e.g. 00000,00018")
-    g.add_argument("--tasks-per-template", type=int, default=20)
-    g.add_argument("--actions-per-task", type=int, default=30)
+    g.add_argument("--tasks-per-template", type=int, default=20, help="tasks per template (default 20, the paper's)")
+    g.add_argument("--actions-per-task", type=int, default=30,
+                   help="simulated actions per task, half solving where possible (default 30, the paper's)")
     g.add_argument("--max-scan", type=int, default=20_000, help="candidates simulated per task at most")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="seed of the task and action choice (default 0)")
     g.add_argument("--stride", type=int, default=60,
                    help="simulator steps (1/60 s) between recorded frames: 60 = 1 s, the paper's (default); 6 = 0.1 s, "
                         "every contact seen (train with e.g. --set train.segment=11)")
-    g.add_argument("--workers", type=int, default=2)
+    g.add_argument("--workers", type=int, default=2, help="simulator processes (default 2)")
     g.add_argument("--limit", type=int, default=None, help="stop after this many new shards")
     g.set_defaults(func=_generate)
 
@@ -42,19 +43,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     tc.add_argument("--nff", default=None, help="the NFF checkpoint predicting them (with --rollouts nff|both)")
 
     c = v.add_parser("score", help="classifier and analytic scorer on real and NFF-predicted rollouts")
-    c.add_argument("--nff", default="models/phyre/nff.pt")
-    c.add_argument("--classifier", default="models/phyre/classifier.pt")
+    c.add_argument("--nff", default="models/phyre/nff.pt", help="the NFF checkpoint (default models/phyre/nff.pt)")
+    c.add_argument("--classifier", default="models/phyre/classifier.pt",
+                   help="the classifier checkpoint (default models/phyre/classifier.pt)")
     c.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
     c.add_argument("--held-out", action="store_true", help="only the tasks the classifier's training held out")
-    c.add_argument("--json", default=None)
+    c.add_argument("--json", default=None, help="also write the results here")
     c.set_defaults(func=_score)
 
     pl = v.add_parser("plan", help="rank candidate actions with NFF rollouts; AUCCESS by the real simulator")
-    pl.add_argument("--setup", default="ball_cross_template")
-    pl.add_argument("--fold", type=int, default=1)
+    pl.add_argument("--setup", default="ball_cross_template", help="phyre eval setup (default ball_cross_template)")
+    pl.add_argument("--fold", type=int, default=1, help="phyre fold, 0-9 (default 1)")
     pl.add_argument("--candidates", type=int, default=10_000, help="the first K actions of the 100k cache")
     pl.add_argument("--tasks-per-template", type=int, default=0, help="0 = every test task")
-    pl.add_argument("--nff", default="models/phyre/nff.pt")
+    pl.add_argument("--nff", default="models/phyre/nff.pt", help="the NFF checkpoint (default models/phyre/nff.pt)")
     pl.add_argument("--classifier", default="models/phyre/classifier.pt", help="'none' = analytic scorer only")
     pl.add_argument("--out", default="runs/phyre_plan", help="one record per task here (resumable)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th task from the i-th")
@@ -77,7 +79,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                          "re-rank the rest (PHYRE's online setting; not in the paper); default 0 = off")
     pl.add_argument("--refine-steps", type=int, default=None, help="fine-tuning steps per refinement (default 20)")
     pl.add_argument("--refine-lr", type=float, default=None, help="their learning rate (default 3e-4)")
-    pl.add_argument("--json", default=None)
+    pl.add_argument("--json", default=None, help="also write the merged AUCCESS here")
     pl.set_defaults(func=_plan)
 
     d = v.add_parser("devbench", help="the fixed development benchmark: real outcomes cached once, a model's "
@@ -106,23 +108,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=_devbench)
 
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
-    e.add_argument("--ckpt", default="models/phyre/nff.pt")
+    e.add_argument("--ckpt", default="models/phyre/nff.pt", help="the NFF checkpoint (default models/phyre/nff.pt)")
     e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
-    e.add_argument("--json", default=None)
+    e.add_argument("--json", default=None, help="also write the results here")
     e.add_argument("--held-out", action="store_true",
                    help="only the tasks the checkpoint's training held out (within-template test)")
     add_integrator_option(e, "the rollouts")
     e.set_defaults(func=_evaluate)
 
     r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
-    r.add_argument("--ckpt", default="models/phyre/nff.pt")
-    r.add_argument("--task", required=True)
+    r.add_argument("--ckpt", default="models/phyre/nff.pt", help="the NFF checkpoint (default models/phyre/nff.pt)")
+    r.add_argument("--task", required=True, help="task id, e.g. 00023:471")
     r.add_argument("--action", required=True, help="x,y,r in [0, 1]")
     r.add_argument("--out", required=True, help=".gif or .png")
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("field", help="the force field on a red ball: real simulator vs learned (Fig. 3(a))")
-    f.add_argument("--ckpt", default="models/phyre/nff.pt")
+    f.add_argument("--ckpt", default="models/phyre/nff.pt", help="the NFF checkpoint (default models/phyre/nff.pt)")
     f.add_argument("--tasks", required=True, help="comma-separated task ids, e.g. 00000:001,00002:017")
     f.add_argument("--grid", type=int, default=64, help="balls per side of the grid (paper: 64)")
     f.add_argument("--radius", type=float, default=0.2, help="the ball's action radius in [0, 1]")
