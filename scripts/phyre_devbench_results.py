@@ -92,9 +92,10 @@ def overlap_table(res: dict, ckpts: list[tuple[str, str]], test_data: str) -> li
     ds = PhyreDataset(test_data)
     lines = [f"On the {ds.summary()['trajectories']} real rollouts of `{test_data}`: the deepest overlap of a "
              "moving object per rollout (px; real: the simulator's states measured with the same contact "
-             "geometry), and the median centre error of the moving objects (px; \"nothing moves\" in brackets):",
-             "", "| run | overlap real, median / p95 | overlap predicted, median / p95 | centre error at 1 / 4 / 16 s |",
-             "| --- | --- | --- | --- |"]
+             "geometry), the median centre error of the moving objects (px; \"nothing moves\" in brackets), and "
+             "gravity as learned (scene units / s²; phyre's is -0.234):",
+             "", "| run | overlap real, median / p95 | overlap predicted, median / p95 | centre error at 1 / 4 / 16 s "
+             "| gravity |", "| --- | --- | --- | --- | --- |"]
     for name, ckpt in ckpts:
         settings = res["runs"][name]["settings"]
         if fingerprint(ckpt) != settings["nff"]:
@@ -106,7 +107,8 @@ def overlap_table(res: dict, ckpts: list[tuple[str, str]], test_data: str) -> li
         err, still = (np.nanmedian(np.concatenate([e[k] for e in errs]), 0) for k in ("center_err", "center_err_static"))
         lines.append(f"| {name} | {np.median(real):.1f} / {np.percentile(real, 95):.1f} | "
                      f"{np.median(pred):.1f} / {np.percentile(pred, 95):.1f} | "
-                     + " / ".join(f"{err[t]:.0f} ({still[t]:.0f})" for t in (1, 4, 16)) + " |")
+                     + " / ".join(f"{err[t]:.0f} ({still[t]:.0f})" for t in (1, 4, 16))
+                     + f" | {float(model.force.gravity):.3f} |")
     return lines
 
 
