@@ -75,9 +75,27 @@ def main() -> None:
                   "runs, no decision had seen them):", "", devbench.format_report(sub)]
         if pairs:
             lines += ["", devbench.paired_table(sub, pairs)]
+    if a.nff:
+        lines += ["", *training_table(named_runs(a.nff, "--nff NAME=CKPT"))]
     if a.nff and a.test_data:
         lines += ["", *overlap_table(res, named_runs(a.nff, "--nff NAME=CKPT"), a.test_data)]
     publish(a.results, a.section, lines)
+
+
+def training_table(ckpts: list[tuple[str, str]]) -> list[str]:
+    """Each checkpoint's training record: validation loss after every epoch and the epoch it was kept from."""
+    from nff_vision.core.checkpoint import read_checkpoint
+
+    rows = []
+    for name, ckpt in dict(ckpts).items():
+        val = read_checkpoint(ckpt).get("history", {}).get("val_loss", [])
+        if val:
+            best = min(val, key=lambda ev: ev[1])
+            rows.append(f"| {name} | {best[0]} | " + " ".join(f"{v:.2g}" for _, v in val) + " |")
+    if not rows:
+        return []
+    return ["Validation loss after each epoch, as the checkpoints record it (the kept weights are the lowest's):", "",
+            "| run | kept epoch | validation loss, epoch 1, 2, ... |", "| --- | --- | --- |", *rows]
 
 
 def overlap_table(res: dict, ckpts: list[tuple[str, str]], test_data: str) -> list[str]:
