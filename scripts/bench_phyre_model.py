@@ -23,7 +23,7 @@ from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import PhyreDataset, action_cache
 from nff_vision.domains.phyre.api import predict_states
 from nff_vision.domains.phyre.goal import goal_gap, goal_score
-from nff_vision.domains.phyre.states import STATIC_COLORS, BankBuilder, candidate_states, shard_states
+from nff_vision.domains.phyre.states import BankBuilder, candidate_states, is_movable, shard_states
 from nff_vision.vision.encoder import MaskEncoder
 from nff_vision.runtime import configure
 
@@ -119,7 +119,7 @@ def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=(),
         t0 = time.perf_counter()
         alt = predict_states(model, st, bank, 17, batch=500, allow_nonfinite=True)
         t_alt = time.perf_counter() - t0
-        dyn = ~np.isin(st["color"], STATIC_COLORS)  # [K, N] objects that move
+        dyn = is_movable(st["color"])  # [K, N] objects that move
         gap = np.linalg.norm(alt["com"] - pred["com"], axis=-1)[:, -1]  # [K, N] px at the last frame
         moved = gap[alt["finite"][:, None] & dyn].mean()
         print(f"  NFF rollout with {integ.method} {integ.step_size} s: {per(t_alt):6.2f} ms / candidate, "

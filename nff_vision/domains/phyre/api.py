@@ -17,7 +17,7 @@ from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
 from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays
 from .render import iou, render_rollout
-from .states import SCENE, STATIC_COLORS, BankBuilder, shard_motion, shard_states, states_from_shards
+from .states import SCENE, BankBuilder, is_movable, shard_motion, shard_states, states_from_shards
 
 
 def phyre_train_config() -> TrainConfig:
@@ -124,7 +124,7 @@ def states_context(st: dict[str, np.ndarray], sl: slice = slice(None)) -> dict[s
     """The model context of the rollouts ``sl`` of ``shard_states`` arrays ``st``."""
     return {"obj_id": torch.from_numpy(st["obj_id"][sl]), "color": torch.from_numpy(st["color"][sl].astype(np.int64)),
             "theta0": torch.from_numpy(st["theta0"][sl]).float(),
-            "movable": torch.from_numpy(~np.isin(st["color"][sl], STATIC_COLORS)).float()}
+            "movable": torch.from_numpy(is_movable(st["color"][sl])).float()}
 
 
 @torch.no_grad()

@@ -31,7 +31,7 @@ from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order
 from .api import predict_states
 from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
 from .refine import RefineConfig, observed_shard, refine
-from .states import SCENE, STATIC_COLORS, BankBuilder, candidate_states
+from .states import SCENE, BankBuilder, candidate_states, is_movable
 
 FRAMES = 17  # 1 s apart, phyre's full 1000-step simulation at stride 60
 SUBMIT_CHUNK = 20  # actions simulated per bridge call while submitting a ranking
@@ -142,7 +142,7 @@ def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, ana
 def jittered(st: dict[str, np.ndarray], px: float, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """``candidate_states`` arrays with every movable object's frame-0 position moved by N(0, ``px``²) per axis."""
     q = st["q"].copy()
-    movable = ~np.isin(st["color"], STATIC_COLORS)  # [K, N]
+    movable = is_movable(st["color"])  # [K, N]
     q[:, 0, :, :2] += rng.normal(0.0, px / SCENE, q[:, 0, :, :2].shape) * movable[..., None]
     return {**st, "q": q}
 

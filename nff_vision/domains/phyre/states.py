@@ -35,6 +35,11 @@ MIN_EXTENT = 1.0 / SCENE  # the smallest extent ρ: one pixel
 STATIC_COLORS = (4, 6)  # purple, black
 
 
+def is_movable(color: np.ndarray) -> np.ndarray:
+    """Where an object of phyre colour ``color`` (any shape) can move: everything but the static colours."""
+    return ~np.isin(color, STATIC_COLORS)
+
+
 @dataclasses.dataclass
 class MaskBank:
     """Distinct canonical masks: ``coords`` ``[P, 3]`` (mask id, row, col) on a 512² canvas, and their contact
@@ -227,7 +232,7 @@ def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
     color = cat("color", 1)
     ctx = {"obj_id": torch.from_numpy(cat("obj_id", 1)),
            "color": torch.from_numpy(color.astype(np.int64)),
-           "movable": torch.from_numpy(valid & ~np.isin(color, STATIC_COLORS)).float(),
+           "movable": torch.from_numpy(valid & is_movable(color)).float(),
            "theta0": torch.from_numpy(cat("theta0", 1)).float(),
            "status": torch.from_numpy(np.concatenate([p["status"] for p in parts]).astype(np.int64)),
            "task": torch.from_numpy(np.concatenate(task_idx))}
