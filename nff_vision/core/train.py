@@ -66,6 +66,12 @@ class TrainConfig:
     # a checkpoint whose weights a new run starts from (fine-tuning, e.g. on longer segments); "" = fresh
     # weights. A resumed run continues from its own last.pt and ignores it.
     init: str = ""
+    # a guard against a run that diverges (its loss jumping by orders of magnitude and staying there, as
+    # PHYRE runs have): when a validation loss exceeds this many times the best so far, the weights and
+    # optimiser state go back to those of the best epoch (out_dir/rollback.pt) and the learning rate of the
+    # rest of the schedule is halved; the epoch's steps stay spent, so the schedule's length is unchanged.
+    # Until it triggers a run is the same as without it. 0 = none. Not in the paper.
+    rollback: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ema < 1.0:
@@ -74,19 +80,26 @@ class TrainConfig:
             raise ValueError(f"train.warmup_steps must be >= 0 (0 = no warmup), got {self.warmup_steps}")
         if self.snapshot_every < 0:
             raise ValueError(f"train.snapshot_every must be >= 0 (0 = no snapshots), got {self.snapshot_every}")
+        if self.rollback and not self.rollback > 1:
+            raise ValueError(f"train.rollback must be 0 (none) or > 1 (a factor over the best validation loss), "
+                             f"got {self.rollback}")
         if not self.robust_scale >= 0:
             raise ValueError(f"train.robust_scale must be >= 0 (0 = plain MSE), got {self.robust_scale}")
 
 
-def lr_schedule(opt: torch.optim.Optimizer, cfg: TrainConfig, total_steps: int) -> torch.optim.lr_scheduler.LRScheduler:
+def lr_schedule(opt: torch.optim.Optimizer, cfg: TrainConfig, total_steps: int,
+                scale: list[float] | None = None) -> torch.optim.lr_scheduler.LRScheduler:
     """Cosine from ``cfg.lr`` to ``cfg.lr_min`` over ``total_steps`` steps; with ``cfg.warmup_steps`` = W its
-    values times a linear ramp min(1, (step + 1) / W)."""
-    if not cfg.warmup_steps:
+    values times a linear ramp min(1, (step + 1) / W); with ``scale`` (a one-element list the caller may
+    change, ``train.rollback``) times ``scale[0]``."""
+    if not cfg.warmup_steps and scale is None:
         return torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=total_steps, eta_min=cfg.lr_min)
+    scale = scale if scale is not None else [1.0]
 
     def factor(step: int) -> float:
         cosine = cfg.lr_min + (cfg.lr - cfg.lr_min) * (1 + math.cos(math.pi * min(step, total_steps) / total_steps)) / 2
-        return min(1.0, (step + 1) / cfg.warmup_steps) * cosine / cfg.lr
+        ramp = min(1.0, (step + 1) / cfg.warmup_steps) if cfg.warmup_steps else 1.0
+        return ramp * cosine / cfg.lr * scale[0]
 
     return torch.optim.lr_scheduler.LambdaLR(opt, factor)
 
@@ -231,7 +244,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     rank, world = rank_world()
     progress = progress and rank == 0
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = lr_schedule(opt, cfg, cfg.epochs * steps_per_epoch)
+    lr_scale = [1.0]  # halved by each rollback (train.rollback)
+    sched = lr_schedule(opt, cfg, cfg.epochs * steps_per_epoch, lr_scale if cfg.rollback else None)
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
     start_epoch, start_step, partial, best, wall0, init_sha = 0, 0, 0.0, math.inf, 0.0, None
     last = out_dir / "last.pt"
@@ -247,6 +261,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         sched.load_state_dict(ck["scheduler"])
         start_epoch, history, best = ck["epoch"], ck["history"], ck["best_val"]
         start_step, partial = ck.get("step", 0), ck.get("partial_loss", 0.0)
+        lr_scale[0] = ck.get("lr_scale", 1.0)
         wall0 = ck.get("wall_s", history["wall_s"][-1] if history["wall_s"] else 0.0)
         init_sha = ck.get("meta", {}).get("init_sha256")
         if cfg.ema:
@@ -263,9 +278,25 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
 
     def checkpoint(epoch: int, step: int = 0, partial_loss: float = 0.0) -> None:
         ema = {"ema_state_dict": average.avg} if average is not None else {}
+        scale = {"lr_scale": lr_scale[0]} if cfg.rollback else {}
         save_checkpoint(last, model, optimizer=opt.state_dict(), scheduler=sched.state_dict(), epoch=epoch,
                         step=step, partial_loss=partial_loss, history=history, best_val=best,
-                        wall_s=time.perf_counter() - t0, **ema, **extra)
+                        wall_s=time.perf_counter() - t0, **ema, **scale, **extra)
+
+    def keep_for_rollback() -> None:
+        ema = {"ema_state_dict": average.avg} if average is not None else {}
+        save_checkpoint(out_dir / "rollback.pt", model, optimizer=opt.state_dict(), **ema, **extra)
+
+    def roll_back() -> None:
+        """The weights and optimiser state of the best epoch, the rest of the schedule at half the rate."""
+        ck = read_checkpoint(out_dir / "rollback.pt")
+        model.load_state_dict(ck["state_dict"])
+        opt.load_state_dict(ck["optimizer"])
+        if average is not None:
+            average.avg = ck["ema_state_dict"]
+        lr_scale[0] *= 0.5
+        for group, base, factor in zip(opt.param_groups, sched.base_lrs, sched.lr_lambdas):
+            group["lr"] = base * factor(sched.last_epoch)
 
     t0 = time.perf_counter() - wall0
     model.train()
@@ -321,8 +352,17 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
                 vl = evaluate_loss(model, val_segs, cfg, loss_fn) if val_segs is not None else history["loss"][-1]
                 if vl < best:
                     save_checkpoint(out_dir / "best.pt", model, epoch=epoch + 1, val_loss=vl, **extra)
-            best = min(best, vl)
             history["val_loss"].append((epoch + 1, vl))
+            if cfg.rollback and vl < best:
+                keep_for_rollback()
+            elif cfg.rollback and not vl <= cfg.rollback * best:  # NaN included
+                barrier()  # rank 0 wrote rollback.pt
+                roll_back()
+                history.setdefault("rollbacks", []).append([epoch + 1, vl, best])
+                if progress:
+                    bar.write(f"epoch {epoch + 1}: val {vl:.4g} > {cfg.rollback:g} x best {best:.4g}: back to the "
+                              f"best epoch's weights, learning rate x {lr_scale[0]:g}")
+            best = min(best, vl)
             checkpoint(epoch + 1)
             if progress:
                 bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")

@@ -11,7 +11,7 @@ from nff_vision.core.registry import create_model
 from nff_vision.core.data import segments
 from nff_vision.core.budget import parallel_seconds_per_step
 from nff_vision.core.parallel import launch
-from nff_vision.core.train import TrainConfig, fit
+from nff_vision.core.train import TrainConfig, fit, segment_loss
 from nff_vision.domains.nbody.api import ExperimentConfig, backward_plan, evaluate, gradient_plan, newton_field, train
 from nff_vision.domains.nbody.data import load_npz, load_trajectories, save_npz
 
@@ -261,3 +261,49 @@ def test_weight_average_resumes_exactly_and_is_what_training_returns(nbody_data,
         assert torch.allclose(a, b, atol=1e-6), k
     with pytest.raises(ValueError, match="train.ema"):
         TrainConfig(ema=1.0)
+
+
+def test_rollback_returns_a_diverged_run_to_its_best_epoch_at_half_the_rate_and_resumes(nbody_data, tmp_path):
+    tr = load_trajectories(nbody_data / "train.npz")
+    val = load_trajectories(nbody_data / "val.npz")
+    steps = math.ceil(len(segments(tr, 5)) / 512)
+
+    def sabotaged(model, batch, cfg):  # the weights blow up at the last step of epoch 3, as a diverging run's do
+        if torch.is_grad_enabled():
+            sabotaged.calls += 1
+            if sabotaged.calls == 3 * steps:
+                with torch.no_grad():
+                    for p in model.parameters():
+                        p.add_(torch.randn(p.shape, generator=torch.Generator().manual_seed(1)))
+        return segment_loss(model, batch, cfg)
+
+    def run(out, rollback, **kw):
+        sabotaged.calls = 0
+        torch.manual_seed(0)
+        model = create_model("nbody_nff", {**SMALL_MODEL, "hidden": 16})
+        cfg = TrainConfig(epochs=5, batch_size=512, lr=1e-3, checkpoint_every=1, rollback=rollback, snapshot_every=1)
+        return model, fit(model, tr, cfg, tmp_path / out, val=val, progress=False, loss_fn=sabotaged, **kw)
+
+    _, plain = run("plain", 0.0)
+    val_plain = dict(plain["val_loss"])
+    assert val_plain[3] > 3 * min(val_plain[1], val_plain[2])  # the sabotage is a divergence the guard must see
+    guarded, hist = run("guarded", 3.0)
+    val_guarded = dict(hist["val_loss"])
+    assert [r[0] for r in hist["rollbacks"]] == [3] and "rollbacks" not in plain
+    assert val_guarded[3] == pytest.approx(val_plain[3])  # the same run up to the trigger
+    snapshot = lambda e: read_checkpoint(tmp_path / "guarded" / "snapshots" / f"epoch_{e:05d}.pt")["state_dict"]
+    best = snapshot(min((1, 2), key=val_guarded.get))
+    for k, v in snapshot(3).items():  # after epoch 3 the weights are the best epoch's again
+        assert torch.equal(best[k], v), k
+    assert val_guarded[5] < 0.5 * val_plain[5]
+    last = read_checkpoint(tmp_path / "guarded" / "last.pt")
+    assert last["lr_scale"] == 0.5
+    cosine = TrainConfig().lr_min + (1e-3 - TrainConfig().lr_min) * (1 + math.cos(math.pi)) / 2
+    assert last["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.5 * cosine)
+    # killed after the rollback, then resumed: the same weights as the uninterrupted guarded run
+    run("resumed", 3.0, until=4)
+    resumed, _ = run("resumed", 3.0)
+    for (k, a), b in zip(guarded.state_dict().items(), resumed.state_dict().values()):
+        assert torch.allclose(a, b, atol=1e-6), k
+    with pytest.raises(ValueError, match="train.rollback"):
+        TrainConfig(rollback=0.5)
