@@ -82,7 +82,7 @@ def _evaluate(a: argparse.Namespace) -> None:
     from ..domains.iphyre.api import evaluate
 
     integrator = integrator_option(a)
-    model = a.ckpt if integrator is None else load_model(a.ckpt, integrator=integrator)
+    model = a.ckpt if integrator is None else load_model(a.ckpt, integrator=integrator, domain="iphyre")
     res = evaluate(model, a.data, tuple(a.splits.split(",")))
     report(res, a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
     print("counted as the official code counts (x, y, θ/10 clipped to [0, 1], every play; api.official_metrics):")
@@ -120,7 +120,7 @@ def _rollout(a: argparse.Namespace) -> None:
         raise ValueError(f"give one --actions per --game ({len(a.game)} games, {len(a.actions)} action lists)")
     eps = [play(g, [float(t) for t in acts.split(",")]) for g, acts in zip(a.game, a.actions)]
     traj = to_trajectories(stack(eps))
-    plot_plays(traj, rollout(load_model(a.ckpt), traj),
+    plot_plays(traj, rollout(load_model(a.ckpt, domain="iphyre"), traj),
                [f"{e.game} {[round(float(t), 2) for t in e.actions]} ({'solved' if e.success else 'failed'})" for e in eps], a.out)
     print(f"wrote {a.out}")
 
@@ -130,7 +130,7 @@ def _forces(a: argparse.Namespace) -> None:
     from ..domains.iphyre.forces import plot, responses, summary
     from ..io import write_json
 
-    res = responses(load_model(a.ckpt))
+    res = responses(load_model(a.ckpt, domain="iphyre"))
     plot(res, a.out)
     res["summary"] = summary(res)
     json_path = a.json or str(a.out).rsplit(".", 1)[0] + ".json"

@@ -105,7 +105,7 @@ def _rollout(a: argparse.Namespace) -> None:
     if a.frames:
         traj = traj.truncate(a.frames)
     with torch.no_grad():
-        pred = load_model(a.ckpt).simulate(traj)[0]
+        pred = load_model(a.ckpt, domain="nbody").simulate(traj)[0]
     plot_rollouts(traj.q, pred, traj.valid, a.out,
                   title=f"{a.split}, {traj.n_frames} frames: truth (solid) vs NFF (dashed); {', '.join(dict.fromkeys(cases.tolist()))}")
     print(f"wrote {a.out}")

@@ -196,8 +196,8 @@ def _plan(args: argparse.Namespace) -> None:
                               **{k: v for k, v in (("refine_steps", args.refine_steps), ("refine_lr", args.refine_lr),
                                                    ("touch_tolerance_px", args.touch_tolerance),
                                                    ("touch_window", args.touch_window)) if v is not None})
-        nff = load_model(args.nff)
-        clf = None if args.classifier == "none" else load_model(args.classifier)
+        nff = load_model(args.nff, domain="phyre")
+        clf = None if args.classifier == "none" else load_model(args.classifier, domain="phyre")
         models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}
         plan.run(args.out, nff, clf, cfg, shard=(i, n), models=models)
     try:
@@ -232,7 +232,7 @@ def _devbench(args: argparse.Namespace) -> None:
     bench = devbench.load(path)
     if args.out:
         i, n = _shard(args.shard)
-        nff = devbench.with_overrides(load_model(args.nff), args.set)
+        nff = devbench.with_overrides(load_model(args.nff, domain="phyre"), args.set)
         meta = {"nff": fingerprint(args.nff), "set": sorted(args.set)}
         if args.jitter_px:
             meta["jitter"] = {"px": args.jitter_px, "seed": args.jitter_seed}
@@ -286,7 +286,7 @@ def _rollout(args: argparse.Namespace) -> None:
     from ..domains.phyre.masks import to_rgb
 
     action = viz.parse_action(args.action)
-    model = load_model(args.ckpt).eval()
+    model = load_model(args.ckpt, domain="phyre").eval()
     with PhyreWorker() as w:
         true, pred, status = rollout_frames(model, w, args.task, action)
     viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), args.out)
@@ -301,7 +301,7 @@ def _field(args: argparse.Namespace) -> None:
     from ..domains.phyre.bridge import PhyreWorker
     from ..io import write_json
 
-    model = load_model(args.ckpt).eval()
+    model = load_model(args.ckpt, domain="phyre").eval()
     actions = field.grid_actions(args.grid, args.radius)
     panels, report = [], {}
     tasks = [t for t in args.tasks.split(",") if t]

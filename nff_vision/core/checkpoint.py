@@ -13,7 +13,7 @@ from torch import nn
 from ..config import to_dict
 from ..io import atomic_path, sha256_file
 from .parallel import is_main
-from .registry import create_model
+from .registry import create_model, model_domain
 
 
 def save_checkpoint(path: str | os.PathLike, model: nn.Module, **extra: Any) -> None:
@@ -63,17 +63,21 @@ def same_model(record: str, recorded: str | None, now: str) -> None:
 
 
 def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", integrator: Any = None,
-               step_size: float | None = None) -> nn.Module:
+               step_size: float | None = None, domain: str | None = None) -> nn.Module:
     """Rebuilds a model from its checkpoint alone (config inside), in eval mode.
 
     ``integrator`` (an ``IntegratorConfig``) replaces the checkpoint's at test time, e.g. a coarser step for
     cheaper rollouts or a finer one for backward integration; ``step_size`` replaces only the step of the
     checkpoint's (or ``integrator``'s) method. Without ``integrator``, a checkpoint's own test-time integrator
     (``set_test_integrator``) replaces the one it was trained with. A model without an integrator refuses
-    either by name."""
+    either by name. With ``domain``, a checkpoint of another domain's model is refused by name."""
     import nff_vision.domains  # noqa: F401 - registers every model
 
     ckpt = read_checkpoint(path)
+    owner = model_domain(ckpt["model_name"])
+    if domain is not None and owner not in (None, domain):
+        raise ValueError(f"{path}: a checkpoint of {ckpt['model_name']!r}, a model of the {owner} domain; "
+                         f"nff {domain} needs one of its own")
     model = create_model(ckpt["model_name"], ckpt["model_config"])
     model.load_state_dict(ckpt["state_dict"])
     if integrator is None:

@@ -7,16 +7,18 @@ from torch import nn
 
 from ..config import from_dict
 
-_MODELS: dict[str, tuple[type, Callable[[Any], nn.Module]]] = {}
+_MODELS: dict[str, tuple[type, Callable[[Any], nn.Module], str | None]] = {}
 
 
-def register_model(name: str, config_cls: type) -> Callable[[Callable[[Any], nn.Module]], Callable[[Any], nn.Module]]:
-    """Decorator registering ``builder(config) -> nn.Module`` under ``name``."""
+def register_model(name: str, config_cls: type,
+                   domain: str | None = None) -> Callable[[Callable[[Any], nn.Module]], Callable[[Any], nn.Module]]:
+    """Decorator registering ``builder(config) -> nn.Module`` under ``name``; ``domain`` names the one domain
+    whose data the model reads (None: a baseline any state-based domain may train)."""
 
     def deco(builder: Callable[[Any], nn.Module]) -> Callable[[Any], nn.Module]:
         if name in _MODELS:
             raise ValueError(f"model {name!r} registered twice")
-        _MODELS[name] = (config_cls, builder)
+        _MODELS[name] = (config_cls, builder, domain)
         return builder
 
     return deco
@@ -34,6 +36,12 @@ def model_config_class(name: str) -> type:
     if name not in _MODELS:
         raise KeyError(f"unknown model {name!r}; registered models: {list_models()}")
     return _MODELS[name][0]
+
+
+def model_domain(name: str) -> str | None:
+    """The domain model ``name`` belongs to, or None for a baseline shared by the domains."""
+    model_config_class(name)  # registers the domains' models, or names an unknown one
+    return _MODELS[name][2]
 
 
 def create_model(name: str, config: Any | dict | None = None) -> nn.Module:

@@ -74,6 +74,11 @@ class TrainConfig:
     rollback: float = 0.0
 
     def __post_init__(self) -> None:
+        for name, low in (("epochs", 1), ("segment", 2), ("segment_stride", 1), ("batch_size", 1)):
+            if getattr(self, name) < low:
+                raise ValueError(f"train.{name} must be >= {low}, got {getattr(self, name)}")
+        if not self.lr >= 0:
+            raise ValueError(f"train.lr must be >= 0, got {self.lr}")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"train.ema must lie in [0, 1) (0 = no weight average), got {self.ema}")
         if self.warmup_steps < 0:

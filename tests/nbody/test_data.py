@@ -32,3 +32,11 @@ def test_misshaped_field_is_named(nbody_data, tmp_path):
     np.savez(tmp_path / "nomass.npz", **c)
     with pytest.raises(DataFileError, match="missing field.*mass"):
         load_npz(tmp_path / "nomass.npz")
+
+
+def test_a_fractional_or_nan_body_count_is_named(nbody_data, tmp_path):
+    a = load_npz(nbody_data / "val.npz")
+    for bad in (a["n_bodies"] + 0.5, np.full(a["n_bodies"].shape, np.nan)):
+        np.savez(tmp_path / "frac.npz", **{**a, "n_bodies": bad})
+        with pytest.raises(DataFileError, match=r"frac\.npz: field 'n_bodies' must be integers, got float64"):
+            load_npz(tmp_path / "frac.npz")

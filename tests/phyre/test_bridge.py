@@ -50,6 +50,16 @@ def test_phyre_errors_are_reported_and_the_worker_survives(worker):
     assert worker.ping()["python"].startswith("3.9")
 
 
+def test_a_task_id_phyre_does_not_have_is_named_not_phyres_file(worker):
+    from nff_vision.domains.phyre.bridge import PhyreError
+
+    with pytest.raises(PhyreError, match=r"unknown task id\(s\) \['99999:001'\]: phyre 0.2.2 has no template") as e:
+        worker.init(["00000:001", "99999:001"])
+    assert "bin.lzma" not in str(e.value)
+    with pytest.raises(PhyreError, match=r"task ids must read TTTTT:VVV .*\['0:1'\]"):
+        worker.relationships(["0:1"])
+
+
 def test_killed_worker_is_restarted_and_the_job_retried():
     with PhyreWorker() as w:
         handle, _, _ = w.init(["00000:000"])

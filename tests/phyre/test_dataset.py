@@ -142,3 +142,31 @@ def test_show_writes_pictures(tiny, tmp_path):
 
     assert imageio.imread(png).ndim == 3 and len(imageio.mimread(gif)) > 1
     assert main(["phyre", "show", "--task", task, "--action", "0.5,2", "--out", str(png)]) == 2
+
+
+def test_evaluating_an_unfinished_dataset_says_it_is_incomplete(tiny, tmp_path, capsys):
+    import json
+    import shutil
+
+    from nff_vision.cli.main import main
+
+    out = tmp_path / "partial"
+    shutil.copytree(tiny.root, out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["shards"] = manifest["shards"][:3]  # as a killed generation leaves it
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    ckpt = Path(__file__).resolve().parents[2] / "models" / "phyre" / "nff.pt"
+    assert main(["phyre", "evaluate", "--ckpt", str(ckpt), "--data", str(out)]) == 2
+    assert f"{out}: incomplete dataset, 3 of 4 task shards written" in capsys.readouterr().err
+
+
+def test_the_action_cache_lives_in_the_users_cache_not_the_install_tree(monkeypatch, tmp_path):
+    from nff_vision.domains.phyre import dataset
+
+    monkeypatch.setenv("NFF_VISION_CACHE", str(tmp_path / "mine"))
+    assert dataset.user_cache_dir() == tmp_path / "mine" / "phyre"
+    monkeypatch.delenv("NFF_VISION_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert dataset.user_cache_dir() == tmp_path / "xdg" / "nff_vision" / "phyre"
+    package = Path(dataset.__file__).resolve().parents[3]
+    assert package not in dataset.CACHE_DIR.parents

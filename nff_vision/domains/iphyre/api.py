@@ -194,7 +194,7 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
     """
     from ...core.checkpoint import load_model
 
-    model = load_model(ckpt) if not isinstance(ckpt, torch.nn.Module) else ckpt
+    model = load_model(ckpt, domain="iphyre") if not isinstance(ckpt, torch.nn.Module) else ckpt
     out: dict[str, dict[str, Any]] = {}
     for split in splits:
         path = Path(data_dir) / f"{split}.npz"

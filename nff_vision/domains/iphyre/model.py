@@ -268,6 +268,6 @@ class IPhyreSimulator(LearnedSimulator):
         return super().rollout(q0, qd0, ctx, times)
 
 
-@register_model("iphyre_nff", IPhyreNFFConfig)
+@register_model("iphyre_nff", IPhyreNFFConfig, domain="iphyre")
 def build_iphyre_nff(cfg: IPhyreNFFConfig) -> IPhyreSimulator:
     return IPhyreSimulator(IPhyreForce(cfg), dims=3, integrator=cfg.integrator, mass="explicit")

@@ -204,7 +204,7 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
         raise ValueError(f"shard must be i/n with 0 <= i < n, got {i}/{n}")
     from ...core.checkpoint import fingerprint, load_model, same_model
 
-    model = load_model(ckpt, step_size=cfg.step_size or None)  # step_size 0: the checkpoint's own step
+    model = load_model(ckpt, step_size=cfg.step_size or None, domain="iphyre")  # step_size 0: the checkpoint's own step
     sha = fingerprint(ckpt)
     out_dir = Path(out_dir)
     for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):

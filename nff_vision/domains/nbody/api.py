@@ -17,6 +17,7 @@ from ...core.integrate import IntegratorConfig
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
 from ...core.registry import create_model
 from ...core.train import fit
+from ...io import DataFileError
 from .data import load_trajectories
 
 
@@ -48,6 +49,24 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: Experime
     return final
 
 
+def split_files(data: str | os.PathLike, splits: tuple[str, ...]) -> dict[str, Path]:
+    """The file of each split: ``<split>.npz`` of a dataset directory, every one of them present; or ``data``
+    itself when it is one ``.npz`` file, labelled by its own name. Anything else fails naming the path."""
+    path = Path(data)
+    if path.is_file():
+        return {path.stem: path}
+    names = [f"{s}.npz" for s in splits]
+    if not path.is_dir():
+        raise DataFileError(f"{path}: no such file or directory (--data takes a dataset directory with "
+                            f"{' and '.join(names)}, or one .npz file)")
+    missing = [n for n in names if not (path / n).is_file()]
+    if missing:
+        found = sorted(p.name for p in path.glob("*.npz"))
+        raise DataFileError(f"{path}: no {' or '.join(missing)} (it holds {found or 'no .npz file'}); "
+                            "pass one file as --data to use it under its own name")
+    return {s: path / f"{s}.npz" for s in splits}
+
+
 def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64) -> tuple[torch.Tensor, float]:
     """Predicted positions ``[S, T, N, 3]`` and the mean number of force evaluations per frame."""
     qs, nfe = [], 0
@@ -67,19 +86,26 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int 
     ``n`` keeps the first n trajectories of each split. Each setting also reports ``nfe_per_frame``, and
     ``diverged``: rollouts that reached NaN or inf are counted there and left out of the metrics.
     """
-    model = load_model(ckpt, device, integrator)
-    data_dir = Path(data_dir)
-    out = {}
-    known = {"within_T": ("within", horizon), "within_3T": ("within", 3 * horizon), "cross_3T": ("cross", 3 * horizon)}
+    known = {"within_T": ("within", 1), "within_3T": ("within", 3), "cross_3T": ("cross", 3)}
     bad = [s for s in settings if s not in known]
     if bad:
         raise ValueError(f"unknown evaluation settings {bad}; valid: {list(known)}")
-    for name in settings:
-        split, frames = known[name]
-        path = data_dir / f"{split}.npz"
-        if not path.exists():
-            continue
-        traj = load_trajectories(path).truncate(frames)
+    if horizon < 1:
+        raise ValueError(f"--horizon must be >= 1 frame, got {horizon}")
+    files = split_files(data_dir, tuple(dict.fromkeys(known[s][0] for s in settings)))
+    if len(files) == 1 and next(iter(files)) not in ("within", "cross"):  # one file: its name, at T and 3T
+        (label, path), = files.items()
+        runs = {f"{label}_{m}T".replace("_1T", "_T"): (path, m * horizon) for m in sorted({known[s][1] for s in settings})}
+    else:
+        runs = {s: (files[known[s][0]], known[s][1] * horizon) for s in settings}
+    model = load_model(ckpt, device, integrator, domain="nbody")
+    out = {}
+    for name, (path, frames) in runs.items():
+        traj = load_trajectories(path)
+        if traj.n_frames < frames:
+            raise DataFileError(f"{path}: {traj.n_frames} frames, fewer than the {frames} of {name} "
+                                f"(--horizon {horizon}); pass a smaller --horizon")
+        traj = traj.truncate(frames)
         traj = (traj.select(slice(0, n)) if n else traj).to(device)
         t0 = time.perf_counter()
         pred, nfe = _rollout(model, traj, traj.n_frames)
@@ -138,13 +164,17 @@ def plan(ckpt: str | os.PathLike, data_dir: str | os.PathLike, target_frame: int
     ``mse`` averages each scenario over its own bodies; ``mse_padded`` over every body slot of the file, padding
     included, as the official planning script does (a 10-slot file's 8-body scenarios count 8/10 of theirs).
     ``integrator`` replaces the checkpoint's at test time (e.g. a finer step for backward integration)."""
-    model = load_model(ckpt, device, integrator).requires_grad_(False)  # planners differentiate states, not weights
+    if n < 1 or target_frame < 1:
+        raise ValueError(f"--n and --target-frame must be >= 1, got {n} and {target_frame}")
+    files = split_files(data_dir, splits)
+    model = load_model(ckpt, device, integrator, domain="nbody").requires_grad_(False)  # planners differentiate states, not weights
     out = {}
-    for split in splits:
-        path = Path(data_dir) / f"{split}.npz"
-        if not path.exists():
-            continue
+    for split, path in files.items():
         traj = load_trajectories(path).select(slice(0, n)).to(device)
+        short = int((traj.length <= target_frame).sum())
+        if short:
+            raise DataFileError(f"{path}: --target-frame {target_frame} lies beyond {short} of the first {len(traj)} "
+                                f"trajectories (their length is <= {target_frame} frames)")
         t0 = time.perf_counter()
         if method == "backward":
             q0, qd0 = backward_plan(model, traj, target_frame)
@@ -173,7 +203,7 @@ def newton_field(ckpt: str | os.PathLike, central: float = 5.0, test_mass: float
 
     The test body sits on the +x axis; the reported ``radial`` force is the component toward the centre.
     """
-    model = load_model(ckpt)
+    model = load_model(ckpt, domain="nbody")
     r = torch.linspace(0.5, 6.0, 45) if distances is None else distances
     q = torch.zeros(len(r), 2, 3)
     q[:, 1, 0] = r

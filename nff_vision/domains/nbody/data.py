@@ -48,6 +48,9 @@ def validate(a: dict[str, np.ndarray], where: str) -> None:
     S, T, N, _ = pos.shape
     expect = {"vel": (S, T, N, 3), "mass": (S, N), "n_bodies": (S,), "length": (S,), "dt": (), "case": (S,)}
     check_arrays(a, where, "an N-body file", FIELDS, expect, ("pos", "vel", "mass", "dt"))
+    for f in ("n_bodies", "length"):
+        if not np.issubdtype(a[f].dtype, np.integer):
+            raise DataFileError(f"{where}: field {f!r} must be integers, got {a[f].dtype}")
     nb, ln = a["n_bodies"], a["length"]
     if (nb < 1).any() or (nb > N).any():
         raise DataFileError(f"{where}: field 'n_bodies' must lie in [1, {N}]")

@@ -147,7 +147,7 @@ class NBodyForce(nn.Module):
         return field(m[..., None], pair, mask)
 
 
-@register_model("nbody_nff", NBodyNFFConfig)
+@register_model("nbody_nff", NBodyNFFConfig, domain="nbody")
 def build_nbody_nff(cfg: NBodyNFFConfig) -> LearnedSimulator:
     force = NBodyForce(cfg.hidden, cfg.layers, cfg.newton3, cfg.operator, cfg.pair_features, cfg.output,
                        cfg.source_scaled)

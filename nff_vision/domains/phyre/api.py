@@ -193,8 +193,9 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[
     ``held_out``). ``integrator`` (``IntegratorConfig``) replaces the checkpoint's at test time."""
     from tqdm import tqdm
 
-    model = load_model(ckpt, integrator=integrator)
+    model = load_model(ckpt, integrator=integrator, domain="phyre")
     ds = PhyreDataset(data_dir)
+    ds.require_complete()
     if held_out:
         shards = held_out_shards(ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
@@ -282,7 +283,7 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
         if t is not None:
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
     if exp.rollouts != "true":
-        nff = load_model(exp.nff).eval()
+        nff = load_model(exp.nff, domain="phyre").eval()
         tr, val = (None if t is None else with_predictions(nff, t, bank, exp.rollouts == "both") for t in (tr, val))
     model = create_model(exp.model, exp.model_config).attach(bank.build())
     meta = {"data": str(data_dir), "experiment": to_dict(exp), "train_tasks": len(tr_idx),
@@ -396,8 +397,9 @@ def evaluate_scorers(nff_ckpt, classifier_ckpt, data_dir, shards: list[int] | No
 
     from .goal import TOLERANCE_PX
 
-    nff, clf = load_model(nff_ckpt).eval(), load_model(classifier_ckpt).eval()
+    nff, clf = load_model(nff_ckpt, domain="phyre").eval(), load_model(classifier_ckpt, domain="phyre").eval()
     ds = PhyreDataset(data_dir)
+    ds.require_complete()
     if held_out:
         shards = held_out_shards(classifier_ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards

@@ -137,6 +137,6 @@ class RolloutClassifier(nn.Module):
         return self.head(self.norm(cls))[:, 0]
 
 
-@register_model("phyre_classifier", ClassifierConfig)
+@register_model("phyre_classifier", ClassifierConfig, domain="phyre")
 def build_classifier(cfg: ClassifierConfig) -> RolloutClassifier:
     return RolloutClassifier(cfg)

@@ -52,8 +52,16 @@ FORMAT = 1
 MAX_STEPS = 1000  # phyre simulates at most 1000 steps (60 per second)
 SHARD_FIELDS = ("task_id", "actions", "cache_index", "statuses", "lengths", "images", "features", "poses",
                 "velocities", "ball_radius", "scanned") + tuple("scene_" + f for f in ObjectShapes.FIELDS)
-ROOT = Path(__file__).resolve().parents[3]
-CACHE_DIR = ROOT / "data" / "generated" / "phyre"
+
+
+def user_cache_dir() -> Path:
+    """Where phyre's action cache is kept: ``$NFF_VISION_CACHE``, else ``$XDG_CACHE_HOME/nff_vision`` (by
+    default ``~/.cache/nff_vision``), then ``phyre/``; never the install tree, which may be read-only."""
+    base = os.environ.get("NFF_VISION_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nff_vision"
+    return Path(base) / "phyre"
+
+
+CACHE_DIR = user_cache_dir()
 
 
 @dataclasses.dataclass
@@ -271,6 +279,13 @@ class PhyreDataset:
     @property
     def complete(self) -> bool:
         return len(self.entries) == len(self.manifest["tasks"])
+
+    def require_complete(self) -> None:
+        """Refuses, naming the directory, a dataset whose generation has not finished."""
+        if not self.complete:
+            raise DataFileError(f"{self.root}: incomplete dataset, {len(self.entries)} of "
+                                f"{len(self.manifest['tasks'])} task shards written; finish it by running the "
+                                "same `nff phyre generate --out` again (it resumes)")
 
     def shard(self, i: int, verify: bool = True) -> Shard:
         e = self.entries[i]

@@ -400,6 +400,6 @@ class PhyreSimulator(LearnedSimulator):
         return super().simulate(dataclasses.replace(traj, ctx={**traj.ctx, "valid": traj.valid}), frames, start)
 
 
-@register_model("phyre_nff", PhyreNFFConfig)
+@register_model("phyre_nff", PhyreNFFConfig, domain="phyre")
 def build_phyre_nff(cfg: PhyreNFFConfig) -> PhyreSimulator:
     return PhyreSimulator(PhyreForce(cfg), dims=3, integrator=cfg.integrator, mass="explicit")

@@ -9,6 +9,7 @@ Requests carry ``"method"``; replies carry ``"ok"`` and, on failure, ``"error"``
 """
 import json
 import logging
+import re
 import struct
 import sys
 import traceback
@@ -77,9 +78,24 @@ def do_get_fold(req, arrays):
             "tier": phyre.eval_setup_to_action_tier(req["setup"])}, {}
 
 
+def _check_task_ids(task_ids):
+    """Names task ids phyre does not have, before phyre fails on a file of its own install."""
+    import phyre.loader
+    import phyre.settings
+
+    bad = [t for t in task_ids if not re.match(r"^\d{5}:\d{3}$", str(t))]
+    if bad:
+        raise ValueError("task ids must read TTTTT:VVV (template:variant), got %s" % bad)
+    unknown = [t for t in task_ids if not (phyre.settings.TASK_DIR / phyre.loader.task_id_to_pickle(t)).exists()]
+    if unknown:
+        raise ValueError("unknown task id(s) %s: phyre %s has no template %s" % (
+            unknown, getattr(phyre, "__version__", "0.2.2"), sorted({t.split(":")[0] for t in unknown})))
+
+
 def do_init(req, arrays):
     import phyre
 
+    _check_task_ids(req["task_ids"])
     sim = phyre.initialize_simulator(req["task_ids"], req["tier"])
     handle = len(_SIMS)
     _SIMS[handle] = sim
@@ -119,6 +135,7 @@ def do_relationships(req, arrays):
     """phyre's goal relations (``task.relationships``) of each task, without keeping a simulator."""
     import phyre
 
+    _check_task_ids(req["task_ids"])
     sim = phyre.initialize_simulator(req["task_ids"], req["tier"])
     return {"relationships": [[int(r) for r in t.relationships] for t in sim._tasks]}, {}
 
