@@ -64,7 +64,7 @@ def run_train(a: argparse.Namespace, train: Callable[..., Any], *args: Any, **kw
     if a.procs > 1 and kwargs.get("device", "cpu") != "cpu":
         raise SystemExit(f"--procs {a.procs} runs CPU processes; it cannot be combined with --device {kwargs['device']}")
     launch(a.procs, _call, train, args, kwargs)
-    print(f"wrote {Path(a.out) / 'model.pt'}")
+    print(f"wrote {Path(a.out) / 'model.pt'}; training curves (CSV, one row per epoch): {Path(a.out) / 'metrics.csv'}")
 
 
 def _call(fn: Callable[..., Any], args: tuple, kwargs: dict) -> None:

@@ -20,7 +20,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from ..config import to_dict
-from ..io import sha256_file
+from ..io import atomic_path, sha256_file
 from .augment import get_augment
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import Trajectories, segments
@@ -218,11 +218,28 @@ class WeightAverage:
             self.model.load_state_dict(own)
 
 
+def write_curves(path: Path, history: dict[str, Any]) -> None:
+    """The training curves as CSV (one row per epoch: train and validation loss, learning rate at its end,
+    wall time, whether it was rolled back), rewritten whole and atomically, so a resumed run's file has
+    exactly the epochs of its checkpoint."""
+    val, rolled = dict(map(tuple, history["val_loss"])), {r[0] for r in history.get("rollbacks", [])}
+    lrs = history.get("lr", [])
+    lrs = [None] * (len(history["epoch"]) - len(lrs)) + lrs  # a run resumed from before curves were kept
+    rows = ["epoch,train_loss,val_loss,lr,wall_s,rolled_back"]
+    for e, loss, lr, wall in zip(history["epoch"], history["loss"], lrs, history["wall_s"]):
+        rows.append(f"{e},{loss:.6g},{'' if e not in val else f'{val[e]:.6g}'},{'' if lr is None else f'{lr:.6g}'},"
+                    f"{wall:.1f},{int(e in rolled)}")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(rows) + "\n")
+
+
 def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
         val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
         progress: bool = True, until: int | None = None, until_step: int | None = None,
         loss_fn: LossFn = segment_loss) -> dict[str, Any]:
     """Trains ``model`` on segments of ``train``; writes ``out_dir/last.pt`` (resumable) and ``best.pt``.
+
+    Each epoch also rewrites ``out_dir/metrics.csv``, the training curves (``write_curves``).
 
     ``loss_fn(model, batch, cfg)`` is the autoregressive rollout MSE of a dynamics model by default; a model
     trained on whole trajectories for another target (the PHYRE rollout classifier) passes its own.
@@ -347,6 +364,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         history["epoch"].append(epoch + 1)
         history["loss"].append(sum_over_ranks(total)[0] / len(segs))
         history["wall_s"].append(time.perf_counter() - t0)
+        history.setdefault("lr", []).append(opt.param_groups[0]["lr"])
         done = epoch + 1 == cfg.epochs
         out_of_time = bool(cfg.max_minutes and history["wall_s"][-1] > 60 * cfg.max_minutes)
         out_of_time |= until is not None and epoch + 1 >= until
@@ -371,6 +389,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
             checkpoint(epoch + 1)
             if progress:
                 bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")
+        if rank == 0:
+            write_curves(out_dir / "metrics.csv", history)
         if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
             with averaged():
                 save_checkpoint(out_dir / "snapshots" / f"epoch_{epoch + 1:05d}.pt", model, epoch=epoch + 1, **extra)

@@ -92,6 +92,10 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
     assert hist["epoch"] == [1, 2, 3, 4]
     for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
         assert torch.allclose(a, b, atol=1e-6), k
+    curves = lambda run: [r.split(",")[:4] for r in (tmp_path / run / "metrics.csv").read_text().splitlines()]
+    assert curves("part") == curves("full") and len(curves("full")) == 5  # a header and one row per epoch
+    assert curves("full")[0] == ["epoch", "train_loss", "val_loss", "lr"]
+    assert float(curves("full")[4][2]) == pytest.approx(hist["val_loss"][-1][1], rel=1e-5)
     # stopped in the middle of epoch 3 (as max_minutes does), then resumed: the same weights again
     steps = math.ceil(len(segments(tr, cfg.segment)) / cfg.batch_size)
     assert steps > 1
@@ -298,6 +302,8 @@ def test_rollback_returns_a_diverged_run_to_its_best_epoch_at_half_the_rate_and_
     assert val_guarded[5] < 0.5 * val_plain[5]
     last = read_checkpoint(tmp_path / "guarded" / "last.pt")
     assert last["lr_scale"] == 0.5
+    rows = [r.split(",") for r in (tmp_path / "guarded" / "metrics.csv").read_text().splitlines()[1:]]
+    assert [r[-1] for r in rows] == ["0", "0", "1", "0", "0"]  # the curves say which epoch was rolled back
     cosine = TrainConfig().lr_min + (1e-3 - TrainConfig().lr_min) * (1 + math.cos(math.pi)) / 2
     assert last["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.5 * cosine)
     # killed after the rollback, then resumed: the same weights as the uninterrupted guarded run
