@@ -2,9 +2,18 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any, Callable
 
 from ..io import write_json
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def shipped(rel: str) -> str:
+    """A shipped file's default path: ``rel`` where the working directory has it (the repository root),
+    else the repository's own, so that commands run from anywhere find the shipped models."""
+    return rel if Path(rel).exists() else str(REPO / rel)
 
 
 def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tuple[str, ...]) -> None:
@@ -57,8 +66,6 @@ def add_train_parser(verbs, help: str, data: str, out: str, config: str, example
 
 def run_train(a: argparse.Namespace, train: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
     """``train(*args, **kwargs)`` in ``a.procs`` processes (``core.parallel.launch``); prints what it wrote."""
-    from pathlib import Path
-
     from ..core.parallel import launch
 
     if a.procs > 1 and kwargs.get("device", "cpu") != "cpu":

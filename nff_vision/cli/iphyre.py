@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train
+from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train, shipped
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      "train.epochs=10", _train)
 
     e = v.add_parser("evaluate", help="Table 1 I-PHYRE columns (within, cross) beside the constant-velocity baseline")
-    e.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
+    e.add_argument("--ckpt", default=shipped("models/iphyre/nff.pt"), help="the NFF checkpoint (default models/iphyre/nff.pt)")
     e.add_argument("--data", default="data/generated/iphyre", help="dataset directory (default data/generated/iphyre)")
     e.add_argument("--splits", default="within,cross", help="comma-separated splits to evaluate (default within,cross)")
     add_integrator_option(e, "the rollouts")
@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_evaluate)
 
     pl = v.add_parser("plan", help="5-round interactive planning with refinement (Table A5)")
-    pl.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
+    pl.add_argument("--ckpt", default=shipped("models/iphyre/nff.pt"), help="the NFF checkpoint (default models/iphyre/nff.pt)")
     pl.add_argument("--out", default="runs/iphyre_plan", help="one record per game here (resumable)")
     pl.add_argument("--games", default="cross", help="cross, basic, or comma-separated game names")
     pl.add_argument("--candidates", type=int, default=500,
@@ -50,7 +50,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.set_defaults(func=_plan)
 
     r = v.add_parser("rollout", help="picture: true (black) vs predicted (colour) paths of plays")
-    r.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
+    r.add_argument("--ckpt", default=shipped("models/iphyre/nff.pt"), help="the NFF checkpoint (default models/iphyre/nff.pt)")
     r.add_argument("--game", action="append", required=True, help="repeatable; a game name")
     r.add_argument("--actions", action="append", required=True,
                    help="repeatable, one per --game: elimination times per eliminable block, e.g. 0,1.2")
@@ -58,7 +58,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("forces", help="force responses under controlled variations (Fig. A1)")
-    f.add_argument("--ckpt", default="models/iphyre/nff.pt", help="the NFF checkpoint (default models/iphyre/nff.pt)")
+    f.add_argument("--ckpt", default=shipped("models/iphyre/nff.pt"), help="the NFF checkpoint (default models/iphyre/nff.pt)")
     f.add_argument("--out", default="out/iphyre_forces.png", help="picture to write (default out/iphyre_forces.png)")
     f.add_argument("--json", default=None, help="also write the force responses here")
     f.set_defaults(func=_forces)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train
+from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train, shipped
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      "train.epochs=10 model.hidden=64", _train)
 
     e = v.add_parser("evaluate", help="Table 1 metrics: within [0,T], within [0,3T], cross")
-    e.add_argument("--ckpt", default="models/nbody/nff.pt", help="the model checkpoint (default models/nbody/nff.pt)")
+    e.add_argument("--ckpt", default=shipped("models/nbody/nff.pt"), help="the model checkpoint (default models/nbody/nff.pt)")
     e.add_argument("--data", default="data/nbody",
                    help="dataset directory with within.npz and cross.npz (default data/nbody)")
     e.add_argument("--horizon", type=int, default=50,
@@ -34,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_evaluate)
 
     pl = v.add_parser("plan", help="recover the initial state from the state after 50 steps (Table 3)")
-    pl.add_argument("--ckpt", default="models/nbody/nff.pt", help="the model checkpoint (default models/nbody/nff.pt)")
+    pl.add_argument("--ckpt", default=shipped("models/nbody/nff.pt"), help="the model checkpoint (default models/nbody/nff.pt)")
     pl.add_argument("--data", default="data/nbody",
                     help="dataset directory with within.npz and cross.npz (default data/nbody)")
     pl.add_argument("--method", choices=["backward", "gradient"], default="backward",
@@ -48,7 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.set_defaults(func=_plan)
 
     r = v.add_parser("rollout", help="picture: true vs predicted orbits of one trajectory per system type")
-    r.add_argument("--ckpt", default="models/nbody/nff.pt", help="the model checkpoint (default models/nbody/nff.pt)")
+    r.add_argument("--ckpt", default=shipped("models/nbody/nff.pt"), help="the model checkpoint (default models/nbody/nff.pt)")
     r.add_argument("--data", default="data/nbody", help="dataset directory (default data/nbody)")
     r.add_argument("--split", default="within", help="which split file to draw from (default within)")
     r.add_argument("--frames", type=int, default=None, help="default: every frame of the split")
@@ -56,7 +56,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("field", help="learned force around a central mass vs Newton's 1/r^2")
-    f.add_argument("--ckpt", default="models/nbody/nff.pt", help="the model checkpoint (default models/nbody/nff.pt)")
+    f.add_argument("--ckpt", default=shipped("models/nbody/nff.pt"), help="the model checkpoint (default models/nbody/nff.pt)")
     f.add_argument("--out", default="out/nbody_field.png", help="picture to write (default out/nbody_field.png)")
     f.add_argument("--json", default=None, help="where to write the field (default: --out with .json)")
     f.add_argument("--central", type=float, default=5.0, help="mass of the central body (default 5.0)")

@@ -53,3 +53,9 @@ def test_a_checkpoint_of_another_domain_is_refused_by_name(tmp_path, capsys):
     assert main(["nbody", "field", "--ckpt", str(phyre), "--out", str(tmp_path / "f.png")]) == 2
     assert f"{phyre}: a checkpoint of 'phyre_nff', a model of the phyre domain; nff nbody needs" in capsys.readouterr().err
     assert not (tmp_path / "f.png").exists()
+
+
+def test_the_shipped_checkpoint_is_the_default_outside_the_repository_too(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["nbody", "field", "--out", "f.png"]) == 0
+    assert (tmp_path / "f.png").exists() and (tmp_path / "f.json").exists()
