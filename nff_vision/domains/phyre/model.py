@@ -74,6 +74,10 @@ class PhyreNFFConfig:
     #   a = (a_q<-s - a_s<-q) / 2 is shared in inverse proportion to the masses, a_q = a m_s / (m_q + m_s)
     #   (the force is the reduced mass times a), so no object gets more than the network's term
     third_law: str = "off"
+    # True: besides the torques of the contact forces about the centre (lever arm x force), each pair adds a
+    # free torque per unit inertia, the network's third output (every checkpoint before 2026-12-21); False:
+    # a body turns only through the forces acting at its contact points, as in a rigid-body simulator
+    free_torque: bool = True
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -308,8 +312,8 @@ class PhyreForce(nn.Module):
     def contact_law(self, raw: torch.Tensor, pr: dict[str, torch.Tensor], obj: dict[str, torch.Tensor],
                     ctx: dict[str, torch.Tensor]) -> torch.Tensor:
         """Generalised force ``[B, N, 3]`` from every pair's DeepONet term ``raw`` ``[P, 3]``: repulsion along
-        the normal, friction along the tangent, both acting at the contact point (hence a torque), plus a
-        free torque per unit inertia; then gravity."""
+        the normal, friction along the tangent, both acting at the contact point (hence a torque), plus (with
+        ``free_torque``) a free torque per unit inertia; then gravity."""
         B, N = obj["rho"].shape
         b, qi, n, arm = pr["b"], pr["q"], pr["normal"], pr["arm"]
         scale = self.cfg.force_scale
@@ -318,8 +322,9 @@ class PhyreForce(nn.Module):
             a = equal_and_opposite(a, ctx["area"][b, qi], ctx["area"][b, pr["s"].clamp(max=N - 1)], pr["rev"],
                                    self.cfg.third_law)
         m_over_i = (ctx["area"] / ctx["inertia"])[b, qi]
-        free_torque = saturate(raw[:, 2] * scale, self.cfg.accel_max) / obj["rho"][b, qi]
-        alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0]) + free_torque
+        alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0])
+        if self.cfg.free_torque:
+            alpha = alpha + saturate(raw[:, 2] * scale, self.cfg.accel_max) / obj["rho"][b, qi]
         per_pair = torch.cat([a, alpha[:, None]], -1)
         acc = per_pair.new_zeros(B * N, 3).index_add_(0, b * N + qi, per_pair).view(B, N, 3)
         acc = acc + torch.stack([torch.zeros_like(self.gravity), self.gravity, torch.zeros_like(self.gravity)])
