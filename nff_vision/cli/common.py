@@ -49,11 +49,12 @@ def integrator_option(a: argparse.Namespace):
 
 
 def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
-                     func: Callable[[argparse.Namespace], None], name: str = "train") -> argparse.ArgumentParser:
+                     func: Callable[[argparse.Namespace], None], name: str = "train",
+                     data_help: str = "dataset directory") -> argparse.ArgumentParser:
     """The ``train`` verb every domain has (and any other model's training verb, ``name``): data and run
     directories, an experiment JSON, overrides, device, data-parallel processes."""
     t = verbs.add_parser(name, help=help)
-    t.add_argument("--data", default=data, help=f"dataset directory (default {data})")
+    t.add_argument("--data", default=data, help=f"{data_help} (default {data})")
     t.add_argument("--out", default=out, help=f"run directory: checkpoints, log, resume state (default {out})")
     t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")
     t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"e.g. {example}")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train, shipped
 
@@ -19,8 +20,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--overwrite", action="store_true", help="replace existing split files instead of keeping them")
     g.set_defaults(func=_generate)
 
+    im = v.add_parser("import", help="convert a plain .npz of positions into the N-body trajectory format")
+    im.add_argument("--npz", required=True,
+                    help="plain file: pos [T, N, D] or [S, T, N, D] (D = 2 or 3) and dt; optional vel, mass, "
+                         "n_bodies, length, case (data/README.md)")
+    im.add_argument("--out", required=True, help="the trajectory file to write (.npz)")
+    im.set_defaults(func=_import)
+
     add_train_parser(v, "train a registered N-body model", "data/nbody", "runs/nbody", "models/nbody/config.json",
-                     "train.epochs=10 model.hidden=64", _train)
+                     "train.epochs=10 model.hidden=64", _train,
+                     data_help="dataset directory (train.npz, val.npz), or one trajectory file (no validation)")
 
     e = v.add_parser("evaluate", help="Table 1 metrics: within [0,T], within [0,3T], cross")
     e.add_argument("--ckpt", default=shipped("models/nbody/nff.pt"), help="the model checkpoint (default models/nbody/nff.pt)")
@@ -49,8 +58,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     r = v.add_parser("rollout", help="picture: true vs predicted orbits of one trajectory per system type")
     r.add_argument("--ckpt", default=shipped("models/nbody/nff.pt"), help="the model checkpoint (default models/nbody/nff.pt)")
-    r.add_argument("--data", default="data/nbody", help="dataset directory (default data/nbody)")
-    r.add_argument("--split", default="within", help="which split file to draw from (default within)")
+    r.add_argument("--data", default="data/nbody", help="dataset directory, or one trajectory file (default data/nbody)")
+    r.add_argument("--split", default="within", help="which split file of a directory to draw from (default within)")
     r.add_argument("--frames", type=int, default=None, help="default: every frame of the split")
     r.add_argument("--out", default="out/nbody_rollouts.png", help="picture to write (default out/nbody_rollouts.png)")
     r.set_defaults(func=_rollout)
@@ -69,6 +78,17 @@ def _generate(a: argparse.Namespace) -> None:
 
     for split, path in generate(a.out, a.splits.split(","), workers=a.workers, scale=a.scale, overwrite=a.overwrite).items():
         print(f"{split}: {path}")
+
+
+def _import(a: argparse.Namespace) -> None:
+    from ..domains.nbody.data import import_plain, save_npz
+    from ..io import read_npz
+
+    arrays = import_plain(read_npz(a.npz), a.npz)
+    save_npz(a.out, arrays)
+    S, T, N, _ = arrays["pos"].shape
+    print(f"wrote {a.out}: {S} trajectories, {T} frames {float(arrays['dt']):g} s apart, up to {N} bodies"
+          f"{'' if 'vel' in read_npz(a.npz) else ' (velocities by central differences)'}")
 
 
 def _train(a: argparse.Namespace) -> None:
@@ -98,8 +118,9 @@ def _rollout(a: argparse.Namespace) -> None:
     from ..domains.nbody.data import load_trajectories
     from ..domains.nbody.plots import plot_rollouts
 
-    traj = load_trajectories(f"{a.data}/{a.split}.npz")
-    cases = np.load(f"{a.data}/{a.split}.npz")["case"]
+    path = Path(a.data) if Path(a.data).is_file() else Path(a.data) / f"{a.split}.npz"
+    traj = load_trajectories(path)
+    cases = np.load(path)["case"]
     first = [int(np.flatnonzero(cases == c)[0]) for c in dict.fromkeys(cases.tolist())]  # one per case, in order
     traj = traj.select(torch.tensor(first))
     if a.frames:
@@ -107,7 +128,7 @@ def _rollout(a: argparse.Namespace) -> None:
     with torch.no_grad():
         pred = load_model(a.ckpt, domain="nbody").simulate(traj)[0]
     plot_rollouts(traj.q, pred, traj.valid, a.out,
-                  title=f"{a.split}, {traj.n_frames} frames: truth (solid) vs NFF (dashed); {', '.join(dict.fromkeys(cases.tolist()))}")
+                  title=f"{path.stem}, {traj.n_frames} frames: truth (solid) vs NFF (dashed); {', '.join(dict.fromkeys(cases.tolist()))}")
     print(f"wrote {a.out}")
 
 

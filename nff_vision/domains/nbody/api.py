@@ -34,12 +34,16 @@ def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -
 
 def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,
           progress: bool = True, device: str = "cpu") -> Path:
-    """Trains on ``train.npz`` (validating on ``val.npz`` when present); returns the final checkpoint path."""
+    """Trains on ``train.npz`` of ``data_dir`` (validating on ``val.npz`` when present), or on ``data_dir``
+    itself when it is one file (no validation); returns the final checkpoint path."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     torch.manual_seed(exp.train.seed)
     model = create_model(exp.model, exp.model_config).to(device)
-    tr = load_trajectories(data_dir / "train.npz")
-    val = load_trajectories(data_dir / "val.npz") if (data_dir / "val.npz").exists() else None
+    if data_dir.is_file():
+        tr, val = load_trajectories(data_dir), None
+    else:
+        tr = load_trajectories(data_dir / "train.npz")
+        val = load_trajectories(data_dir / "val.npz") if (data_dir / "val.npz").exists() else None
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress,
                meta={"data": str(data_dir), "experiment": to_dict(exp)})
     final = out_dir / "model.pt"
