@@ -67,11 +67,19 @@ def add_train_parser(verbs, help: str, data: str, out: str, config: str, example
 
 def run_train(a: argparse.Namespace, train: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
     """``train(*args, **kwargs)`` in ``a.procs`` processes (``core.parallel.launch``); prints what it wrote."""
-    from ..core.parallel import launch
+    import torch
+
+    from ..core.parallel import is_main, launch, rank_world
 
     if a.procs > 1 and kwargs.get("device", "cpu") != "cpu":
         raise SystemExit(f"--procs {a.procs} runs CPU processes; it cannot be combined with --device {kwargs['device']}")
+    if a.procs > 1 and rank_world()[1] > 1:
+        raise SystemExit(f"--procs {a.procs} under a launcher's process group: give the processes to torchrun only")
+    if rank_world()[1] > 1 and kwargs.get("device", "cpu") != "cpu":
+        kwargs["device"] = f"cuda:{torch.cuda.current_device()}"  # torchrun: each rank on its own GPU
     launch(a.procs, _call, train, args, kwargs)
+    if not is_main():
+        return
     print(f"wrote {Path(a.out) / 'model.pt'}; training curves (CSV, one row per epoch): {Path(a.out) / 'metrics.csv'}")
 
 

@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from ..config import ConfigTypeError
+from ..core.parallel import from_environment
 from . import bench, checkpoint, iphyre, nbody, phyre
 
 
@@ -25,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
 
     configure()
     try:
-        args.func(args)
+        with from_environment():  # a torchrun process group, if this process was launched by one
+            args.func(args)
     except (ValueError, KeyError, FileNotFoundError, RuntimeError, ConfigTypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

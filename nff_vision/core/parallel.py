@@ -1,4 +1,6 @@
-"""Data-parallel training on one machine: ``procs`` single-threaded processes, gradients averaged (gloo).
+"""Data-parallel training: ``procs`` single-threaded processes on one machine (``launch``), or the process
+group of torch's own launcher (``torchrun --nnodes N --nproc-per-node P -m nff_vision ...``:
+``from_environment``), gradients averaged as DistributedDataParallel averages them (one all-reduce per step).
 
 Whether it beats one process using every thread depends on the model and batch (small matmuls scale badly
 over threads); ``scripts/bench_nbody.py`` and ``scripts/bench_iphyre.py`` measure both in one run.
@@ -8,11 +10,12 @@ gives every rank its share of each batch, averages the gradients, and lets only 
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 import threading
 import time
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 import torch
 import torch.distributed as dist
@@ -71,6 +74,28 @@ def barrier() -> None:
     """Waits for every rank (so that rank 0's files are written before any rank reads them)."""
     if rank_world()[1] > 1:
         dist.barrier()
+
+
+@contextlib.contextmanager
+def from_environment() -> Iterator[None]:
+    """Joins the process group a launcher describes in the environment (``torchrun``'s env:// rendezvous:
+    ``RANK``, ``WORLD_SIZE``, ``MASTER_ADDR``, ``MASTER_PORT``, ``LOCAL_RANK``) for the duration of the block:
+    gloo for CPU tensors, and nccl with each rank on its own GPU (``cuda:LOCAL_RANK``) where CUDA is present. Outside a
+    launcher, or with one process, nothing happens."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1 or (dist.is_available() and dist.is_initialized()):
+        yield
+        return
+    cuda = torch.cuda.is_available()
+    if cuda:
+        torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
+    else:
+        torch.set_num_threads(max(1, int(os.environ.get("OMP_NUM_THREADS", "1"))))
+    dist.init_process_group("cpu:gloo,cuda:nccl" if cuda else "gloo", init_method="env://")
+    try:
+        yield
+    finally:
+        dist.destroy_process_group()
 
 
 def launch(procs: int, fn: Callable[..., Any], *args: Any) -> None:

@@ -1,5 +1,7 @@
 import json
 import math
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -216,7 +218,7 @@ def _three_body_only(src, dst):
     two ranks' batch means is the full batch's mean and data-parallel gradients equal one process's."""
     a = load_npz(src)
     keep = a["n_bodies"] == 3
-    save_npz(dst, {k: (v if k == "dt" else v[keep]) for k, v in a.items()})
+    save_npz(dst, {k: (v if v.ndim == 0 else v[keep]) for k, v in a.items()})
 
 
 def test_two_process_training_equals_one_process(nbody_data, tmp_path):
@@ -233,6 +235,18 @@ def test_two_process_training_equals_one_process(nbody_data, tmp_path):
         assert torch.allclose(a, two["state_dict"][k], atol=1e-5), k
     assert one["history"]["epoch"] == two["history"]["epoch"] == [1, 2]
     assert math.isclose(one["history"]["loss"][-1], two["history"]["loss"][-1], rel_tol=1e-4)
+    # the same two processes started by torch's own launcher (env:// rendezvous) through `python -m nff_vision`
+    sets = [f"model.{k}={v}" for k, v in {"hidden": 16, "layers": 3, "integrator.method": "verlet",
+                                           "integrator.step_size": 0.1}.items()]
+    sets += ["train.epochs=2", "train.batch_size=64", "train.lr=1e-3", "train.checkpoint_every=1"]
+    done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+                           "-m", "nff_vision", "nbody", "train", "--data", str(data), "--out", str(tmp_path / "run"),
+                           "--set", *sets], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.count("wrote ") == 1  # rank 0 alone writes and says so
+    launched = read_checkpoint(tmp_path / "run" / "model.pt")
+    for k, a in two["state_dict"].items():
+        assert torch.allclose(a, launched["state_dict"][k], atol=1e-6), k
     # the budget / bench timer runs a step the way fit does in a group
     tr = load_trajectories(data / "train.npz")
     sec = parallel_seconds_per_step(2, create_model("nbody_nff", exp.model_config), tr, exp.train, steps=1)
