@@ -5,6 +5,7 @@ import argparse
 import dataclasses
 import time
 
+from ..domains.phyre.benchmark import BenchmarkConfig
 from .common import add_integrator_option, add_train_parser, integrator_option, run_train, shipped
 
 
@@ -132,6 +133,35 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", required=True, help=".png")
     f.add_argument("--json", default=None, help="also write the fields and their agreement here")
     f.set_defaults(func=_field)
+    bm = v.add_parser("benchmark", help="every fold of a setup: data -> NFF -> classifier -> plan, resumable per "
+                                        "fold and stage (phyre's own folds)")
+    bm.add_argument("--setup", default="ball_cross_template", choices=("ball_cross_template", "ball_within_template"),
+                    help="phyre eval setup (default ball_cross_template)")
+    bm.add_argument("--folds", default="0-9", help="folds to run, e.g. 0-9 (default), 0,1,2 or 3")
+    bm.add_argument("--out", required=True, help="benchmark directory: one folder per fold (resumable)")
+    bm.add_argument("--shard", default="0/1", help="i/n: run every n-th fold from the i-th (one process or machine each)")
+    bm.add_argument("--merge", action="store_true", help="only report the finished folds")
+    bm.add_argument("--json", default=None, help="also write the merged report here")
+    defaults = BenchmarkConfig()
+    for field, help_text in (("candidates", "the first K actions of the 100k cache per test task (default 1000, "
+                                            "the plan of record's; 10000 is RPIN's and SlotFormer's)"),
+                             ("templates", "training templates per fold (default 0 = all)"),
+                             ("tasks_per_template", "training tasks per template (default 20, the paper's)"),
+                             ("actions_per_task", "simulated actions per training task (default 10, the recipe of record)"),
+                             ("max_scan", "candidates simulated per training task at most (default 5000)"),
+                             ("plan_tasks_per_template", "test tasks per test template (default 0 = all)"),
+                             ("workers", "simulator processes of the generate stage (default 2)")):
+        bm.add_argument("--" + field.replace("_", "-"), dest=field, type=int, default=getattr(defaults, field), help=help_text)
+    bm.add_argument("--nff-config", dest="nff_config", default=defaults.nff_config,
+                    help="the NFF's experiment JSON (default models/phyre/config.json)")
+    bm.add_argument("--nff-set", dest="nff_set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="overrides of the NFF training, e.g. train.epochs=2")
+    bm.add_argument("--classifier-config", dest="classifier_config", default=defaults.classifier_config,
+                    help="the classifier's experiment JSON (default models/phyre/classifier.json)")
+    bm.add_argument("--classifier-set", dest="classifier_set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="overrides of the classifier training")
+    bm.set_defaults(func=_benchmark)
+
     s = v.add_parser("show", help="render a task (optionally with an action) or a stored rollout as PNG/GIF")
     s.add_argument("--out", required=True, help=".png (grid of frames) or .gif")
     s.add_argument("--task", default=None, help="task id, e.g. 00008:012")
@@ -242,6 +272,19 @@ def _devbench(args: argparse.Namespace) -> None:
         res = devbench.compare(bench, [(d, d.split("+") if "+" in d else d) for d in args.report])
         print(devbench.format_report(res))
         _write(args.json, res)
+
+
+def _benchmark(args: argparse.Namespace) -> None:
+    from ..domains.phyre import benchmark
+
+    fields = {f.name for f in dataclasses.fields(benchmark.BenchmarkConfig)} - {"setup", "folds"}
+    if not args.merge:
+        cfg = benchmark.BenchmarkConfig(setup=args.setup, folds=benchmark.parse_folds(args.folds),
+                                        **{k: getattr(args, k) for k in fields})
+        benchmark.run(args.out, cfg, shard=_shard(args.shard))
+    res = benchmark.merge(args.out)
+    print("\n".join(benchmark.table(res)))
+    _write(args.json, res)
 
 
 def _shard(spec: str) -> tuple[int, int]:

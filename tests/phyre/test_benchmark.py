@@ -1,0 +1,42 @@
+"""``nff phyre benchmark``: every stage of a fold from one command, resumable per stage, at a tiny size."""
+import json
+
+import pytest
+
+from nff_vision.cli.main import main
+from nff_vision.domains.phyre.benchmark import STAGES, parse_folds
+
+TINY = ["--folds", "1", "--templates", "2", "--tasks-per-template", "2", "--actions-per-task", "4",
+        "--max-scan", "600", "--workers", "1", "--nff-set", "train.epochs=1", "--classifier-set", "train.epochs=1",
+        "--candidates", "20", "--plan-tasks-per-template", "1"]
+
+
+@pytest.mark.slow
+def test_a_fold_runs_every_stage_records_its_cost_and_resumes_without_redoing_any(tmp_path, capsys):
+    out = tmp_path / "bench"
+    assert main(["phyre", "benchmark", "--out", str(out), *TINY, "--json", str(tmp_path / "b.json")]) == 0
+    printed = capsys.readouterr().out
+    stages = json.loads((out / "fold1" / "stages.json").read_text())
+    assert set(stages) == set(STAGES)
+    assert all(s["wall_s"] > 0 and s["peak_gib"] > 0.05 for s in stages.values())
+    assert stages["plan"]["command"].startswith("nff phyre plan --setup ball_cross_template --fold 1 --candidates 20")
+    res = json.loads((tmp_path / "b.json").read_text())
+    fold = res["folds"]["1"]
+    assert fold["tasks"] == 5 and 0 <= fold["rankings"]["analytic"]["auccess"] <= 100  # one task per test template
+    assert fold["rankings"]["analytic"]["auccess"] == pytest.approx(fold["rankings"]["analytic"]["auccess_phyre"], abs=0.01)
+    row = next(line for line in printed.splitlines() if line.startswith("| cross | 1 |"))
+    assert "| 36.58 | 30.96 |" in row  # RPIN's and DQN's fold-1 numbers beside ours
+    logs = {s: (out / "fold1" / f"{s}.log").read_text() for s in STAGES}
+    assert main(["phyre", "benchmark", "--out", str(out), *TINY]) == 0  # resumed: nothing is run again
+    assert capsys.readouterr().out.count("done before") == len(STAGES)
+    assert logs == {s: (out / "fold1" / f"{s}.log").read_text() for s in STAGES}
+    assert main(["phyre", "benchmark", "--out", str(out), *TINY[:-2], "--plan-tasks-per-template", "2"]) == 2
+    assert "belongs to a benchmark with another config" in capsys.readouterr().err
+
+
+def test_folds_are_read_as_ranges_or_lists_and_a_bad_one_is_named(capsys):
+    assert parse_folds("0-9") == tuple(range(10)) and parse_folds("0,2,5-6") == (0, 2, 5, 6)
+    assert main(["phyre", "benchmark", "--out", "x", "--folds", "0-a"]) == 2
+    assert "--folds '0-a': expected e.g. 0-9 or 0,1,2" in capsys.readouterr().err
+    assert main(["phyre", "benchmark", "--out", "x", "--folds", "10"]) == 2
+    assert "phyre has folds 0-9, got [10]" in capsys.readouterr().err
