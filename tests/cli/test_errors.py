@@ -1,11 +1,11 @@
 """Bad input on the command line: an error naming the field, exit status 2, no traceback."""
 import json
-from pathlib import Path
 
 from nff_vision.cli.main import main
 from nff_vision.domains.nbody.generate import generate
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
+from ..paths import MODELS
+
 
 
 def test_a_wrong_type_or_unknown_key_in_set_is_named_as_typed(tmp_path, capsys):

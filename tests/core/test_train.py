@@ -7,6 +7,8 @@ import torch
 from nff_vision.core.data import Trajectories
 from nff_vision.core.train import TrainConfig, epoch_order, lr_schedule, masked_mse, robust_mean
 
+from ..paths import MODELS
+
 
 def trajectories(groups: list[int]) -> Trajectories:
     S = len(groups)
@@ -178,11 +180,9 @@ def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_by_name_without
 
 
 def test_every_shipped_checkpoint_loads_as_weights_only():
-    from pathlib import Path
-
     from nff_vision.core.checkpoint import load_model
 
-    shipped = sorted((Path(__file__).resolve().parents[2] / "models").rglob("*.pt"))
+    shipped = sorted(MODELS.rglob("*.pt"))
     assert len(shipped) >= 7
     for path in shipped:
         assert sum(p.numel() for p in load_model(path).parameters()) > 0, path

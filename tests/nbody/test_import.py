@@ -1,7 +1,6 @@
 """Your own trajectories: a plain file of positions imported into the N-body format, then trained on,
 evaluated and rolled out through the CLI."""
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +9,9 @@ from nff_vision.cli.main import main
 from nff_vision.domains.nbody.data import DataFileError, import_plain, load_npz
 from nff_vision.domains.nbody.generate import Case, draw_initial_states, simulate
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "data" / "examples" / "plain_orbits.npz"
+from ..paths import REPO
+
+EXAMPLE = REPO / "data" / "examples" / "plain_orbits.npz"
 
 
 def test_imported_velocities_are_the_simulators_and_a_plane_lies_at_z_0():

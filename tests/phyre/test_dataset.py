@@ -13,6 +13,8 @@ from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import GenerateConfig, PhyreDataset, action_cache, generate, plan_tasks
 from nff_vision.io import DataFileError
 
+from ..paths import MODELS
+
 TINY = GenerateConfig(template_ids=("00000", "00012"), tasks_per_template=2, actions_per_task=4, max_scan=600)
 
 
@@ -155,7 +157,7 @@ def test_evaluating_an_unfinished_dataset_says_it_is_incomplete(tiny, tmp_path, 
     manifest = json.loads((out / "manifest.json").read_text())
     manifest["shards"] = manifest["shards"][:3]  # as a killed generation leaves it
     (out / "manifest.json").write_text(json.dumps(manifest))
-    ckpt = Path(__file__).resolve().parents[2] / "models" / "phyre" / "nff.pt"
+    ckpt = MODELS / "phyre" / "nff.pt"
     assert main(["phyre", "evaluate", "--ckpt", str(ckpt), "--data", str(out)]) == 2
     assert f"{out}: incomplete dataset, 3 of 4 task shards written" in capsys.readouterr().err
 

@@ -9,6 +9,8 @@ from nff_vision.domains.phyre import devbench, plan
 from nff_vision.io import DataFileError
 from nff_vision.planning.protocol import attempts_in_order
 
+from ..paths import MODELS
+
 CANDIDATES = 150
 
 
@@ -19,7 +21,7 @@ def built(tmp_path_factory):
     root = tmp_path_factory.mktemp("devbench")
     bench = devbench.build(root / "bench.npz", devbench.BenchConfig(candidates=CANDIDATES, skip_per_template=0,
                                                                      tasks_per_template=1), progress=False)
-    nff = load_model("models/phyre/nff.pt")
+    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
     devbench.score(bench, nff, None, root / "run", meta={"nff": "shipped"}, progress=False)
     plan.run(root / "plan", nff, None, plan.PlanConfig(candidates=CANDIDATES, tasks_per_template=1), progress=False)
     return root, bench
@@ -104,7 +106,7 @@ def test_a_corrupt_benchmark_file_is_named_with_its_field(built, tmp_path):
 
 
 def test_test_time_overrides_go_through_the_strict_config_path():
-    nff = load_model("models/phyre/nff.pt")
+    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
     devbench.with_overrides(nff, ["model.project_contacts=true", "model.gravity=-0.234"])
     assert nff.force.cfg.project_contacts and float(nff.force.gravity) == pytest.approx(-0.234)
     with pytest.raises(KeyError, match="project_contact"):

@@ -19,6 +19,8 @@ from nff_vision.domains.phyre.goal import goal_gap, goal_reached
 from nff_vision.domains.phyre.states import (SCENE, BankBuilder, candidate_states, shard_motion, shard_states,
                                              states_from_shards)
 
+from ..paths import MODELS
+
 # three templates with different goal objects (purple floor, blue ball, purple jar)
 SMALL = GenerateConfig(template_ids=("00000", "00004", "00012"), tasks_per_template=2, actions_per_task=10,
                        max_scan=3000)
@@ -194,7 +196,7 @@ def test_refining_on_an_observed_failure_lowers_the_error_on_it(small, worker):
     assert seen.statuses.tolist() == [-1]
     np.testing.assert_array_equal(seen.poses[0], shard.poses[k])
     np.testing.assert_array_equal(seen.images[0], shard.images[k])
-    nff = load_model("models/phyre/nff.pt")
+    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
     before = {n: p.clone() for n, p in nff.state_dict().items()}
     tuned = refine(nff, [seen], RefineConfig(steps=10, lr=3e-4))
 
@@ -266,7 +268,7 @@ def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
 def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):
     """The NFF-predicted training rollouts are the planner's rollouts of the same actions (padding aside);
     a run on "both" sees each rollout twice, true then predicted, with the real label."""
-    nff = load_model("models/phyre/nff.pt").eval()
+    nff = load_model(str(MODELS / "phyre" / "nff.pt")).eval()
     shards = [small.shard(0), small.shard(2)]  # different templates: different object counts, so padding
     traj, bank, _ = states_from_shards(shards, 1.0)
     traj.length.fill_(traj.q.shape[1])
@@ -284,7 +286,7 @@ def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):
         lo += len(sh)
     torch.testing.assert_close(pred.q[:, 0], traj.q[:, 0])  # predicted from the true frame 0
     exp = api.ClassifierExperiment(model_config={"dim": 16, "depth": 1, "heads": 2}, rollouts="both",
-                                   nff="models/phyre/nff.pt", val_tasks=1)
+                                   nff=str(MODELS / "phyre" / "nff.pt"), val_tasks=1)
     exp.train.epochs, exp.train.batch_size = 1, 40
     out = api.train_classifier(small.root, tmp_path / "clf", exp, progress=False)
     meta = read_checkpoint(out)["meta"]
@@ -306,7 +308,7 @@ def test_binary_metrics_by_hand():
 def planned(tmp_path_factory):
     """An unsharded and a 2-way sharded plan of the same 5 test tasks (one per template)."""
     root = tmp_path_factory.mktemp("plan")
-    nff = load_model("models/phyre/nff.pt")
+    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
     torch.manual_seed(0)
     clf = create_model("phyre_classifier", ClassifierConfig(dim=32, depth=1, heads=2)).eval()
     cfg = plan.PlanConfig(candidates=40, tasks_per_template=1)
@@ -382,7 +384,7 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
 
 def test_refining_plan_starts_as_the_fixed_one_and_refines_only_after_failures(planned, worker, tmp_path):
     root, cfg = planned
-    nff = load_model("models/phyre/nff.pt")
+    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
     plan.run(tmp_path / "refined", nff, None, dataclasses.replace(cfg, refine=2, refine_steps=5), progress=False)
     res = plan.merge(tmp_path / "refined", worker)
     assert res["analytic"]["auccess"] == pytest.approx(res["analytic"]["auccess_phyre"], abs=1e-9)
