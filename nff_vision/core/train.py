@@ -133,7 +133,8 @@ def warn_if_emulated_bf16(cfg: TrainConfig, device: torch.device) -> None:
     if cfg.autocast_bf16 and device.type == "cpu" and not native_bf16_cpu():
         warnings.warn(f"bf16 autocast is on, but this CPU ({torch.backends.cpu.get_cpu_capability()}) has no native "
                       "bf16: matmuls are emulated and training runs many times slower than in fp32; consider "
-                      "train.autocast_bf16=false (nff iphyre plan: --refine-fp32)", RuntimeWarning, stacklevel=3)
+                      "--set train.autocast_bf16=false (in I-PHYRE planning's refinement: --refine-fp32)", RuntimeWarning,
+                      stacklevel=3)
 
 
 def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:
