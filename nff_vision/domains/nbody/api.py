@@ -97,9 +97,9 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int 
     if horizon < 1:
         raise ValueError(f"--horizon must be >= 1 frame, got {horizon}")
     files = split_files(data_dir, tuple(dict.fromkeys(known[s][0] for s in settings)))
-    if len(files) == 1 and next(iter(files)) not in ("within", "cross"):  # one file: its name, at T and 3T
+    if Path(data_dir).is_file():  # one file: under its own name, at each horizon the settings ask for
         (label, path), = files.items()
-        runs = {f"{label}_{m}T".replace("_1T", "_T"): (path, m * horizon) for m in sorted({known[s][1] for s in settings})}
+        runs = {f"{label}_{'T' if m == 1 else f'{m}T'}": (path, m * horizon) for m in sorted({known[s][1] for s in settings})}
     else:
         runs = {s: (files[known[s][0]], known[s][1] * horizon) for s in settings}
     model = load_model(ckpt, device, integrator, domain="nbody")
