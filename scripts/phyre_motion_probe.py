@@ -91,9 +91,9 @@ def main() -> None:
 
     from nff_vision.core.checkpoint import fingerprint, load_model
     from nff_vision.domains.phyre import devbench
-    from nff_vision.domains.phyre.api import predict_shard
+    from nff_vision.domains.phyre.api import action_shard, predict_shard
     from nff_vision.domains.phyre.bridge import PhyreWorker
-    from nff_vision.domains.phyre.dataset import GenerateConfig, Shard, action_cache, shard_arrays
+    from nff_vision.domains.phyre.dataset import action_cache
     from nff_vision.io import write_json
     from nff_vision.report import machine, named_runs, publish
 
@@ -104,9 +104,7 @@ def main() -> None:
     with PhyreWorker() as w:
         todo = cases(bench, action_cache(w), a.tasks_per_template)
         for task, action in tqdm(todo, desc="probe"):
-            handle, _, _ = w.init([task])
-            roll = w.collect_one(handle, 0, action)
-            shard = Shard(Path(task), shard_arrays(task, roll, action, np.array([-1]), GenerateConfig().frames))
+            shard = action_shard(w, task, action)
             real = motion(shard, None)
             for name, model in models.items():
                 rows[name].append({"task": task, "real": real, "pred": motion(shard, predict_shard(model, shard))})

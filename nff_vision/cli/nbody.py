@@ -84,11 +84,12 @@ def _import(a: argparse.Namespace) -> None:
     from ..domains.nbody.data import import_plain, save_npz
     from ..io import read_npz
 
-    arrays = import_plain(read_npz(a.npz), a.npz)
+    plain = read_npz(a.npz)
+    arrays = import_plain(plain, a.npz)
     save_npz(a.out, arrays)
     S, T, N, _ = arrays["pos"].shape
     print(f"wrote {a.out}: {S} trajectories, {T} frames {float(arrays['dt']):g} s apart, up to {N} bodies"
-          f"{'' if 'vel' in read_npz(a.npz) else ' (velocities by central differences)'}")
+          f"{'' if 'vel' in plain else ' (velocities by central differences)'}")
 
 
 def _train(a: argparse.Namespace) -> None:

@@ -5,7 +5,7 @@ import argparse
 import dataclasses
 import time
 
-from ..domains.phyre.benchmark import BenchmarkConfig
+from ..domains.phyre.benchmark import SETUPS, BenchmarkConfig
 from .common import add_integrator_option, add_train_parser, integrator_option, run_train, shipped
 
 
@@ -135,7 +135,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.set_defaults(func=_field)
     bm = v.add_parser("benchmark", help="every fold of a setup: data -> NFF -> classifier -> plan, resumable per "
                                         "fold and stage (phyre's own folds)")
-    bm.add_argument("--setup", default="ball_cross_template", choices=("ball_cross_template", "ball_within_template"),
+    bm.add_argument("--setup", default="ball_cross_template", choices=SETUPS,
                     help="phyre eval setup (default ball_cross_template)")
     bm.add_argument("--folds", default="0-9", help="folds to run, e.g. 0-9 (default), 0,1,2 or 3")
     bm.add_argument("--out", required=True, help="benchmark directory: one folder per fold (resumable)")

@@ -80,8 +80,8 @@ def barrier() -> None:
 def from_environment() -> Iterator[None]:
     """Joins the process group a launcher describes in the environment (``torchrun``'s env:// rendezvous:
     ``RANK``, ``WORLD_SIZE``, ``MASTER_ADDR``, ``MASTER_PORT``, ``LOCAL_RANK``) for the duration of the block:
-    gloo for CPU tensors, and nccl with each rank on its own GPU (``cuda:LOCAL_RANK``) where CUDA is present. Outside a
-    launcher, or with one process, nothing happens."""
+    gloo for CPU tensors, and nccl with each rank on its own GPU (``cuda:LOCAL_RANK``) where CUDA is present.
+    Outside a launcher, or with one process, nothing happens."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1 or (dist.is_available() and dist.is_initialized()):
         yield
@@ -89,8 +89,6 @@ def from_environment() -> Iterator[None]:
     cuda = torch.cuda.is_available()
     if cuda:
         torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
-    else:
-        torch.set_num_threads(max(1, int(os.environ.get("OMP_NUM_THREADS", "1"))))
     dist.init_process_group("cpu:gloo,cuda:nccl" if cuda else "gloo", init_method="env://")
     try:
         yield

@@ -92,10 +92,11 @@ def import_plain(a: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:
     if not dt > 0:
         raise DataFileError(f"{where}: field 'dt' must be one number > 0, got {a['dt']!r}")
     if "vel" in a:
-        vel = np.asarray(a["vel"], np.float64).reshape(pos.shape) if np.size(a["vel"]) == pos.size else None
-        if vel is None:
+        vel = np.asarray(a["vel"], np.float64)
+        if vel.shape != np.shape(a["pos"]):
             raise DataFileError(f"{where}: field 'vel' must have the shape of 'pos' {np.shape(a['pos'])}, "
-                                f"got {np.shape(a['vel'])}")
+                                f"got {vel.shape}")
+        vel = vel.reshape(pos.shape)
     else:
         vel = np.gradient(pos, dt, axis=1)
     mass = np.asarray(a["mass"], np.float64) if "mass" in a else np.ones(N)
@@ -105,8 +106,7 @@ def import_plain(a: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:
     out = {"pos": np.pad(pos, pad), "vel": np.pad(vel, pad), "mass": np.broadcast_to(mass, (S, N)).copy(),
            "n_bodies": np.asarray(a.get("n_bodies", np.full(S, N))).reshape(-1),
            "length": np.asarray(a.get("length", np.full(S, T))).reshape(-1),
-           "dt": np.array(dt), "case": np.asarray(a.get("case", np.full(S, "imported"))).astype(str).reshape(-1),
-           "format": np.int64(FORMAT)}
+           "dt": np.array(dt), "case": np.asarray(a.get("case", np.full(S, "imported"))).astype(str).reshape(-1)}
     validate(out, where)
     return out
 

@@ -212,19 +212,23 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[
     return res
 
 
-def rollout_frames(model, worker, task_id: str, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """True (real phyre) and predicted colour-code frames ``[T, 256, 256]`` of one action on one task."""
+def action_shard(worker, task_id: str, action: np.ndarray) -> Shard:
+    """The real simulator's rollout of one action on one task, as a one-rollout shard (frames 1 s apart)."""
     handle, _, _ = worker.init([task_id])
     roll = worker.collect_one(handle, 0, action)
     if roll is None:
         raise ValueError(f"action {list(action)} is invalid for task {task_id} (the ball overlaps an object)")
-    arrays = shard_arrays(task_id, roll, action, np.array([-1]), GenerateConfig().frames)
-    shard = Shard(Path(task_id), arrays)
+    return Shard(Path(task_id), shard_arrays(task_id, roll, action, np.array([-1]), GenerateConfig().frames))
+
+
+def rollout_frames(model, worker, task_id: str, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """True (real phyre) and predicted colour-code frames ``[T, 256, 256]`` of one action on one task."""
+    shard = action_shard(worker, task_id, action)
     pred = predict_shard(model, shard)
     masks0 = shard.masks(0, slice(0, 1))[0]
     com0 = shard.features[0, 0, :, :2].astype(np.float64) * SCENE
     images, _ = render_rollout(masks0, com0, pred["com"][0], pred["rotation"][0], shard.colors())
-    return shard.images[0], images, int(roll.statuses[0])
+    return shard.images[0], images, int(shard.statuses[0])
 
 
 # the rollout classifier ---------------------------------------------------------------------------------

@@ -98,10 +98,10 @@ def run_stage(args: list[str], log: Path) -> dict:
     with open(log, "a") as f:
         proc = subprocess.Popen([sys.executable, "-m", "nff_vision", "phyre", *args], stdout=f, stderr=subprocess.STDOUT)
         _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
+    code = os.waitstatus_to_exitcode(status)
+    if code != 0:
         tail = log.read_text()[-1500:]
-        raise RuntimeError(f"stage `nff phyre {' '.join(args)}` failed (exit {proc.returncode}); the end of {log}:\n{tail}")
+        raise RuntimeError(f"stage `nff phyre {' '.join(args)}` failed (exit {code}); the end of {log}:\n{tail}")
     return {"command": "nff phyre " + " ".join(args), "wall_s": time.perf_counter() - t0,
             "peak_gib": usage.ru_maxrss / 2**20}
 
@@ -137,6 +137,8 @@ def merge(out: str | os.PathLike) -> dict:
     """Every finished fold's AUCCESS (ours and ``phyre.Evaluator``'s), solved at 1 and at 100 attempts per
     ranking, and its stages' cost; the folds not finished yet are listed."""
     out = Path(out)
+    if not (out / "benchmark.json").is_file():
+        raise FileNotFoundError(f"{out}: no benchmark.json, so not an `nff phyre benchmark --out` directory")
     cfg = read_json(out / "benchmark.json")
     folds, missing = {}, []
     for fold in cfg["folds"]:
@@ -144,7 +146,7 @@ def merge(out: str | os.PathLike) -> dict:
         if not (d / "plan.json").exists():
             missing.append(fold)
             continue
-        plan = json.loads((d / "plan.json").read_text())
+        plan = read_json(d / "plan.json")
         folds[str(fold)] = {"rankings": {k: v for k, v in plan.items() if isinstance(v, dict) and "auccess" in v},
                             "tasks": plan["tasks"], "stages": read_json(d / "stages.json")}
     return {"config": cfg, "folds": folds, "missing": missing}
