@@ -78,6 +78,9 @@ class PhyreNFFConfig:
     # free torque per unit inertia, the network's third output (every checkpoint before 2026-12-21); False:
     # a body turns only through the forces acting at its contact points, as in a rigid-body simulator
     free_torque: bool = True
+    # True: gravity is a learned parameter starting at ``gravity`` (every checkpoint before 2026-12-22); False:
+    # fixed at ``gravity`` (phyre's), so the contacts must learn to carry the true weight
+    learn_gravity: bool = True
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -152,7 +155,7 @@ class PhyreForce(nn.Module):
                                    layers=cfg.layers)
         with torch.no_grad():  # contacts start soft: softplus(-3) * force_scale ≈ 0.1 scene units / s²
             self.field.out.bias[0] = -3.0
-        self.gravity = nn.Parameter(torch.tensor(float(cfg.gravity)))
+        self.gravity = nn.Parameter(torch.tensor(float(cfg.gravity)), requires_grad=cfg.learn_gravity)
         self.bank: MaskBank | None = None
         self._geometry: tuple | None = None  # (q, ctx, pair geometry) of the last force evaluation, for project
 
