@@ -131,7 +131,7 @@ def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> s
     which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of {templates}"
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
-`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""}{f" --touch-tolerance {cfg['touch_tolerance_px']:g} --touch-window {cfg['touch_window']}" if "touch_window" in cfg else ""} --out {args.plan}`
+`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""}{f" --touch-tolerance-px {cfg['touch_tolerance_px']:g} --touch-window {cfg['touch_window']}" if "touch_window" in cfg else ""} --out {args.plan}`
 (classifier {classifier_line(Path(args.classifier), rss_c)}).
 
 {name} fold {cfg['fold']}, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Any, Callable
 
@@ -48,6 +49,52 @@ def integrator_option(a: argparse.Namespace):
         raise SystemExit(f"--integrator: {e}") from e
 
 
+def add_device_option(p: argparse.ArgumentParser, what: str = "the rollouts") -> None:
+    p.add_argument("--device", default="cpu", help=f"torch device of {what}, e.g. cpu or cuda (default cpu)")
+
+
+def device_option(a: argparse.Namespace) -> str:
+    """``--device``, checked to exist on this machine; a bad or absent device is an error naming it."""
+    from ..runtime import device
+
+    try:
+        return str(device(a.device))
+    except ValueError as e:
+        raise ValueError(f"--device: {e}") from None
+
+
+def add_config_options(p: argparse.ArgumentParser, cls: type, section: str, helps: dict[str, str],
+                       aliases: dict[str, str] | None = None) -> None:
+    """The options of a verb whose settings are the dataclass ``cls``: ``--config`` (a JSON of its fields),
+    ``--set SECTION.KEY=VALUE`` and one flag per field named as the field (``touch_window``:
+    ``--touch-window``), each with its help text from ``helps`` and its default. ``aliases`` (old flag ->
+    field) keep recorded commands working. Resolved by ``config_option`` through the one strict override path."""
+    p.add_argument("--config", default=None, help=f"a JSON of {cls.__name__}'s fields (default: its defaults)")
+    defaults = cls()
+    first = dataclasses.fields(cls)[0].name
+    p.add_argument("--set", nargs="*", default=[], metavar=f"{section}.KEY=VALUE",
+                   help=f"override fields of {cls.__name__}, e.g. {section}.{first}={getattr(defaults, first)}")
+    for f in dataclasses.fields(cls):
+        old = [a for a, field in (aliases or {}).items() if field == f.name]
+        p.add_argument("--" + f.name.replace("_", "-"), *old, dest=f"{section}__{f.name}", default=None,
+                       metavar=type(getattr(defaults, f.name)).__name__.upper(),
+                       help=f"{helps[f.name]} (default {getattr(defaults, f.name)})")
+
+
+def config_option(a: argparse.Namespace, cls: type, section: str):
+    """The ``cls`` of ``add_config_options``: ``--config``'s JSON (or the defaults), then the flags given, then
+    ``--set``; a wrong type or unknown key is an error naming ``SECTION.KEY``."""
+    from ..config import apply_overrides, from_dict
+    from ..io import read_json
+
+    cfg = from_dict(cls, read_json(a.config), where=a.config) if a.config else cls()
+    flags = [f"{f.name}={v}" for f in dataclasses.fields(cls) if (v := getattr(a, f"{section}__{f.name}")) is not None]
+    other = [s for s in a.set if not s.startswith(section + ".")]
+    if other:
+        raise ValueError(f"--set {other[0]}: this verb's settings are {section}.KEY=VALUE")
+    return apply_overrides(cfg, flags + [s[len(section) + 1:] for s in a.set], where=section)
+
+
 def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
                      func: Callable[[argparse.Namespace], None], name: str = "train",
                      data_help: str = "dataset directory") -> argparse.ArgumentParser:
@@ -58,7 +105,7 @@ def add_train_parser(verbs, help: str, data: str, out: str, config: str, example
     t.add_argument("--out", default=out, help=f"run directory: checkpoints, log, resume state (default {out})")
     t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")
     t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"e.g. {example}")
-    t.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda (default cpu)")
+    add_device_option(t, "training")
     t.add_argument("--procs", type=int, default=1,
                    help="data-parallel processes of one thread each (CPU; e.g. 2 on a 2-core machine)")
     t.set_defaults(func=func)
@@ -71,6 +118,8 @@ def run_train(a: argparse.Namespace, train: Callable[..., Any], *args: Any, **kw
 
     from ..core.parallel import is_main, launch, rank_world
 
+    if "device" in kwargs:
+        kwargs["device"] = device_option(a)
     if a.procs > 1 and kwargs.get("device", "cpu") != "cpu":
         raise SystemExit(f"--procs {a.procs} runs CPU processes; it cannot be combined with --device {kwargs['device']}")
     if a.procs > 1 and rank_world()[1] > 1:

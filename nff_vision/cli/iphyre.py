@@ -3,7 +3,24 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train, shipped
+from ..domains.iphyre.plan import PlanConfig
+from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
+                     device_option, integrator_option, report, run_train, shipped)
+
+
+PLAN_HELP = {  # nff iphyre plan's settings (domains.iphyre.plan.PlanConfig)
+    "candidates": "random elimination sequences ranked per round (500: the paper's)",
+    "rounds": "attempts per game and trial",
+    "trials": "independent trials per game",
+    "seed": "seed of the candidates and the random variant",
+    "games": "cross, basic, or comma-separated game names",
+    "chunk_frames": "rollouts advance this many frames at a time; decided candidates drop out",
+    "step_size": "integration step of planning rollouts, s (0 = the model's)",
+    "refine_epochs": "fine-tuning passes over the observed plays after each failure",
+    "refine_lr": "their learning rate",
+    "refine_segment": "frames per refinement window (6 = the training setting, the recorded runs')",
+    "refine_bf16": "refine with bf16 matmuls, as the recorded runs (false is far faster on CPUs without native bf16)",
+}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -26,27 +43,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--data", default="data/generated/iphyre", help="dataset directory (default data/generated/iphyre)")
     e.add_argument("--splits", default="within,cross", help="comma-separated splits to evaluate (default within,cross)")
     add_integrator_option(e, "the rollouts")
+    add_device_option(e)
     e.add_argument("--json", default=None, help="also write the results here")
     e.set_defaults(func=_evaluate)
 
     pl = v.add_parser("plan", help="5-round interactive planning with refinement (Table A5)")
     pl.add_argument("--ckpt", default=shipped("models/iphyre/nff.pt"), help="the NFF checkpoint (default models/iphyre/nff.pt)")
     pl.add_argument("--out", default="runs/iphyre_plan", help="one record per game here (resumable)")
-    pl.add_argument("--games", default="cross", help="cross, basic, or comma-separated game names")
-    pl.add_argument("--candidates", type=int, default=500,
-                    help="random elimination sequences ranked per round (default 500, the paper's)")
-    pl.add_argument("--rounds", type=int, default=5, help="attempts per game and trial (default 5)")
-    pl.add_argument("--trials", type=int, default=20, help="independent trials per game (default 20)")
-    pl.add_argument("--refine-epochs", type=int, default=30,
-                    help="fine-tuning passes over the observed plays after each failure (default 30)")
-    pl.add_argument("--refine-fp32", action="store_true",
-                    help="refine in fp32 (default bf16 matmuls, as the recorded runs; fp32 is far faster on CPUs "
-                         "without native bf16)")
-    pl.add_argument("--step-size", type=float, default=0.0,
-                    help="integration step of planning rollouts (0 = the model's)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th game from the i-th")
-    pl.add_argument("--seed", type=int, default=0, help="seed of the candidates and the random variant (default 0)")
     pl.add_argument("--json", default=None, help="also write the results here")
+    add_device_option(pl, "planning rollouts and refinement")
+    add_config_options(pl, PlanConfig, "plan", PLAN_HELP)
+    pl.add_argument("--refine-fp32", dest="plan__refine_bf16", action="store_const", const="false",
+                    help="the same as --refine-bf16 false (kept for the recorded commands)")
     pl.set_defaults(func=_plan)
 
     r = v.add_parser("rollout", help="picture: true (black) vs predicted (colour) paths of plays")
@@ -55,9 +64,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--actions", action="append", required=True,
                    help="repeatable, one per --game: elimination times per eliminable block, e.g. 0,1.2")
     r.add_argument("--out", default="out/iphyre_rollout.png", help="picture to write (default out/iphyre_rollout.png)")
+    add_device_option(r)
     r.set_defaults(func=_rollout)
 
-    f = v.add_parser("forces", help="force responses under controlled variations (Fig. A1)")
+    f = v.add_parser("field", aliases=["forces"], help="force responses under controlled variations (Fig. A1); "
+                                                     "`forces` is its older name")
     f.add_argument("--ckpt", default=shipped("models/iphyre/nff.pt"), help="the NFF checkpoint (default models/iphyre/nff.pt)")
     f.add_argument("--out", default="out/iphyre_forces.png", help="picture to write (default out/iphyre_forces.png)")
     f.add_argument("--json", default=None, help="also write the force responses here")
@@ -81,22 +92,21 @@ def _evaluate(a: argparse.Namespace) -> None:
     from ..core.checkpoint import load_model
     from ..domains.iphyre.api import evaluate
 
-    integrator = integrator_option(a)
-    model = a.ckpt if integrator is None else load_model(a.ckpt, integrator=integrator, domain="iphyre")
-    res = evaluate(model, a.data, tuple(a.splits.split(",")))
+    integrator, device = integrator_option(a), device_option(a)
+    model = a.ckpt if integrator is None else load_model(a.ckpt, device, integrator=integrator, domain="iphyre")
+    res = evaluate(model, a.data, tuple(a.splits.split(",")), device=device)
     report(res, a.json, ("rmse", "fpe", "pce", "r", "angle_rmse"))
     print("counted as the official code counts (x, y, θ/10 clipped to [0, 1], every play; api.official_metrics):")
     report({k: v["official"] for k, v in res.items() if "official" in v}, None, ("rmse", "pce", "r"))
 
 
 def _plan(a: argparse.Namespace) -> None:
-    from ..domains.iphyre.plan import PlanConfig, run
+    from ..domains.iphyre.plan import run
     from ..io import write_json
 
-    cfg = PlanConfig(candidates=a.candidates, rounds=a.rounds, trials=a.trials, seed=a.seed, games=a.games,
-                     refine_epochs=a.refine_epochs, step_size=a.step_size, refine_bf16=not a.refine_fp32)
+    cfg = config_option(a, PlanConfig, "plan")
     i, n = (int(x) for x in a.shard.split("/"))
-    res = run(a.ckpt, a.out, cfg, shard=(i, n))
+    res = run(a.ckpt, a.out, cfg, shard=(i, n), device=device_option(a))
     print(f"cumulative success over {res['games']} games x {res['trials']} trials")
     for variant in ("refined", "fixed", "random"):
         if variant in res:
@@ -120,7 +130,7 @@ def _rollout(a: argparse.Namespace) -> None:
         raise ValueError(f"give one --actions per --game ({len(a.game)} games, {len(a.actions)} action lists)")
     eps = [play(g, [float(t) for t in acts.split(",")]) for g, acts in zip(a.game, a.actions)]
     traj = to_trajectories(stack(eps))
-    plot_plays(traj, rollout(load_model(a.ckpt, domain="iphyre"), traj),
+    plot_plays(traj, rollout(load_model(a.ckpt, device_option(a), domain="iphyre"), traj),
                [f"{e.game} {[round(float(t), 2) for t in e.actions]} ({'solved' if e.success else 'failed'})" for e in eps], a.out)
     print(f"wrote {a.out}")
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import add_integrator_option, add_train_parser, integrator_option, report, run_train, shipped
+from .common import (add_device_option, add_integrator_option, add_train_parser, device_option, integrator_option,
+                     report, run_train, shipped)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--horizon", type=int, default=50,
                    help="T in frames: within [0,T] and [0,3T] (default 50, the paper's)")
     add_integrator_option(e, "the rollouts")
+    add_device_option(e)
     e.add_argument("--n", type=int, default=None, help="first n trajectories of each split (default: all)")
     e.add_argument("--json", default=None, help="also write the results here")
     e.set_defaults(func=_evaluate)
@@ -50,6 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="integrate the field backward in time (default), or fit the initial state by gradient descent")
     pl.add_argument("--target-frame", type=int, default=50, help="frame of the target state (50 = after 50 steps)")
     add_integrator_option(pl, "the backward integration and the gradient planner's rollouts")
+    add_device_option(pl, "planning")
     pl.add_argument("--n", type=int, default=200, help="scenarios per split (default 200)")
     pl.add_argument("--iters", type=int, default=100, help="gradient planner: optimisation steps (default 100)")
     pl.add_argument("--lr", type=float, default=0.1, help="gradient planner: learning rate (default 0.1)")
@@ -62,6 +65,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--split", default="within", help="which split file of a directory to draw from (default within)")
     r.add_argument("--frames", type=int, default=None, help="default: every frame of the split")
     r.add_argument("--out", default="out/nbody_rollouts.png", help="picture to write (default out/nbody_rollouts.png)")
+    add_device_option(r)
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("field", help="learned force around a central mass vs Newton's 1/r^2")
@@ -101,13 +105,15 @@ def _train(a: argparse.Namespace) -> None:
 def _evaluate(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import evaluate
 
-    report(evaluate(a.ckpt, a.data, a.horizon, integrator=integrator_option(a), n=a.n), a.json, ("rmse", "fpe", "pce", "r"))
+    report(evaluate(a.ckpt, a.data, a.horizon, device_option(a), integrator=integrator_option(a), n=a.n), a.json,
+           ("rmse", "fpe", "pce", "r"))
 
 
 def _plan(a: argparse.Namespace) -> None:
     from ..domains.nbody.api import plan
 
-    report(plan(a.ckpt, a.data, a.target_frame, a.n, a.method, a.iters, a.lr, integrator=integrator_option(a)), a.json,
+    report(plan(a.ckpt, a.data, a.target_frame, a.n, a.method, a.iters, a.lr, device_option(a),
+                integrator=integrator_option(a)), a.json,
            ("mse", "wall_s"))
 
 
@@ -126,8 +132,9 @@ def _rollout(a: argparse.Namespace) -> None:
     traj = traj.select(torch.tensor(first))
     if a.frames:
         traj = traj.truncate(a.frames)
+    dev = device_option(a)
     with torch.no_grad():
-        pred = load_model(a.ckpt, domain="nbody").simulate(traj)[0]
+        pred = load_model(a.ckpt, dev, domain="nbody").simulate(traj.to(dev))[0].cpu()
     plot_rollouts(traj.q, pred, traj.valid, a.out,
                   title=f"{path.stem}, {traj.n_frames} frames: truth (solid) vs NFF (dashed); {', '.join(dict.fromkeys(cases.tolist()))}")
     print(f"wrote {a.out}")

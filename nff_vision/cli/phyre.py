@@ -6,7 +6,31 @@ import dataclasses
 import time
 
 from ..domains.phyre.benchmark import SETUPS, BenchmarkConfig
-from .common import add_integrator_option, add_train_parser, integrator_option, run_train, shipped
+from ..domains.phyre.plan import PlanConfig
+from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
+                     device_option, integrator_option, run_train, shipped)
+
+
+PLAN_HELP = {  # nff phyre plan's settings (domains.phyre.plan.PlanConfig)
+    "setup": "phyre eval setup",
+    "fold": "phyre fold, 0-9",
+    "candidates": "the first K actions of the 100k cache per test task",
+    "tasks_per_template": "test tasks per template (0 = every test task)",
+    "batch": "candidates per NFF rollout batch",
+    "seed": "of the random baseline's orders",
+    "analytic": "the analytic scorer's order: touching = reached first, by frames touching; margin = deepest "
+                "overlap first (plans before 2026-12-17)",
+    "touch_tolerance_px": "the analytic order's touching rule: a gap of at most this many px (plans before "
+                          "2026-12-18 used 2.5, the rule that reproduces phyre's label on real rollouts)",
+    "touch_window": "for this many consecutive frames, 1 s apart (4 before 2026-12-18)",
+    "spread": "after a failed attempt, pass over candidates whose predicted goal-gap series lies within this "
+              "distance of it (plan.spread_order; 1.0 ~ 12 px in every frame); 0 = plain best-first (plans "
+              "before 2026-12-18)",
+    "refine": "refine the NFF on the task's failed attempts after each of the first N failures and re-rank the "
+              "rest (PHYRE's online setting; not in the paper); 0 = off",
+    "refine_steps": "fine-tuning steps per refinement",
+    "refine_lr": "their learning rate",
+}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +56,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--limit", type=int, default=None, help="stop after this many new shards")
     g.set_defaults(func=_generate)
 
+    im = v.add_parser("import", help="object-mask videos of your own (plain .npz, one task each) as a dataset")
+    im.add_argument("--npz", nargs="+", required=True,
+                    help="plain files: masks [K, T, N, 256, 256], colors [N], dt; optional lengths, status, task "
+                         "(data/README.md)")
+    im.add_argument("--out", required=True, help="the new dataset directory")
+    im.set_defaults(func=_import)
+
     add_train_parser(v, "train the vision NFF on a generated dataset", "data/generated/phyre/ball_cross_template_fold1",
                      "runs/phyre", "models/phyre/config.json", "train.epochs=2", _train)
 
@@ -50,37 +81,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
     c.add_argument("--held-out", action="store_true", help="only the tasks the classifier's training held out")
     c.add_argument("--json", default=None, help="also write the results here")
+    add_device_option(c, "the rollouts and the classifier")
     c.set_defaults(func=_score)
 
     pl = v.add_parser("plan", help="rank candidate actions with NFF rollouts; AUCCESS by the real simulator")
-    pl.add_argument("--setup", default="ball_cross_template", help="phyre eval setup (default ball_cross_template)")
-    pl.add_argument("--fold", type=int, default=1, help="phyre fold, 0-9 (default 1)")
-    pl.add_argument("--candidates", type=int, default=10_000, help="the first K actions of the 100k cache")
-    pl.add_argument("--tasks-per-template", type=int, default=0, help="0 = every test task")
     pl.add_argument("--nff", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint (default models/phyre/nff.pt)")
     pl.add_argument("--classifier", default=shipped("models/phyre/classifier.pt"), help="'none' = analytic scorer only")
     pl.add_argument("--out", default="runs/phyre_plan", help="one record per task here (resumable)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th task from the i-th")
     pl.add_argument("--merge", action="store_true", help="only combine the records into AUCCESS")
-    pl.add_argument("--seed", type=int, default=0, help="of the random baseline's orders")
-    pl.add_argument("--analytic", default="touching", choices=("touching", "margin"),
-                    help="the analytic scorer's order: touching = reached first, by frames touching (default); "
-                         "margin = deepest overlap first (plans before 2026-12-17)")
-    pl.add_argument("--touch-tolerance", type=float, default=None,
-                    help="the analytic order's touching rule: a gap of at most this many px (default 6; plans before "
-                         "2026-12-18 used 2.5, the rule that reproduces phyre's label on real rollouts)")
-    pl.add_argument("--touch-window", type=int, default=None,
-                    help="for this many consecutive frames, 1 s apart (default 6; 4 before 2026-12-18)")
-    pl.add_argument("--spread", type=float, default=1.0,
-                    help="after a failed attempt, pass over candidates whose predicted goal-gap series lies within "
-                         "this distance of it (plan.spread_order; 1.0 ~ 12 px in every frame; default 1.0); "
-                         "0 = plain best-first (plans before 2026-12-18)")
-    pl.add_argument("--refine", type=int, default=0,
-                    help="refine the NFF on the task's failed attempts after each of the first N failures and "
-                         "re-rank the rest (PHYRE's online setting; not in the paper); default 0 = off")
-    pl.add_argument("--refine-steps", type=int, default=None, help="fine-tuning steps per refinement (default 20)")
-    pl.add_argument("--refine-lr", type=float, default=None, help="their learning rate (default 3e-4)")
     pl.add_argument("--json", default=None, help="also write the merged AUCCESS here")
+    add_device_option(pl, "the NFF's rollouts, its refinement and the classifier")
+    add_config_options(pl, PlanConfig, "plan", PLAN_HELP, aliases={"--touch-tolerance": "touch_tolerance_px"})
     pl.set_defaults(func=_plan)
 
     d = v.add_parser("devbench", help="the fixed development benchmark: real outcomes cached once, a model's "
@@ -106,6 +118,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="report these scored directories (DIR1+DIR2: the ensemble of those runs, ranked by "
                         "their vote); each after the first also as a paired difference from the first")
     d.add_argument("--json", default=None, help="write the report here")
+    add_device_option(d)
     d.set_defaults(func=_devbench)
 
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
@@ -115,6 +128,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--held-out", action="store_true",
                    help="only the tasks the checkpoint's training held out (within-template test)")
     add_integrator_option(e, "the rollouts")
+    add_device_option(e)
     e.set_defaults(func=_evaluate)
 
     r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
@@ -122,6 +136,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--task", required=True, help="task id, e.g. 00023:471")
     r.add_argument("--action", required=True, help="x,y,r in [0, 1]")
     r.add_argument("--out", required=True, help=".gif or .png")
+    add_device_option(r)
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("field", help="the force field on a red ball: real simulator vs learned (Fig. 3(a))")
@@ -132,6 +147,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--steps", type=int, default=6, help="simulator steps (1/60 s) per finite-difference step")
     f.add_argument("--out", required=True, help=".png")
     f.add_argument("--json", default=None, help="also write the fields and their agreement here")
+    add_device_option(f)
     f.set_defaults(func=_field)
     bm = v.add_parser("benchmark", help="every fold of a setup: data -> NFF -> classifier -> plan, resumable per "
                                         "fold and stage (phyre's own folds)")
@@ -152,6 +168,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                              ("plan_tasks_per_template", "test tasks per test template (default 0 = all)"),
                              ("workers", "simulator processes of the generate stage (default 2)")):
         bm.add_argument("--" + field.replace("_", "-"), dest=field, type=int, default=getattr(defaults, field), help=help_text)
+    add_device_option(bm, "training and planning")
     bm.add_argument("--nff-config", dest="nff_config", default=defaults.nff_config,
                     help="the NFF's experiment JSON (default models/phyre/config.json)")
     bm.add_argument("--nff-set", dest="nff_set", nargs="*", default=[], metavar="KEY=VALUE",
@@ -188,6 +205,15 @@ def _generate(args: argparse.Namespace) -> None:
           f"({info['solved']} solved), {info['bytes'] / 2**20:.1f} MiB; this run {dt:.1f} s")
 
 
+def _import(args: argparse.Namespace) -> None:
+    from ..domains.phyre.mask_video import import_videos
+
+    ds = import_videos(args.npz, args.out)
+    info = ds.summary()
+    print(f"wrote {args.out}: {info['tasks']} task(s), {info['trajectories']} videos, frames "
+          f"{ds.config.stride / 60:g} s apart")
+
+
 def _train(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import load_experiment, train
 
@@ -199,14 +225,14 @@ def _train_classifier(args: argparse.Namespace) -> None:
 
     exp = load_classifier_experiment(args.config, args.set)
     chosen = {k: v for k, v in (("rollouts", args.rollouts), ("nff", args.nff)) if v is not None}
-    run_train(args, train_classifier, args.data, args.out, dataclasses.replace(exp, **chosen))
+    run_train(args, train_classifier, args.data, args.out, dataclasses.replace(exp, **chosen), device=args.device)
 
 
 def _score(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import evaluate_scorers
     from .common import report
 
-    res = evaluate_scorers(args.nff, args.classifier, args.data, held_out=args.held_out)
+    res = evaluate_scorers(args.nff, args.classifier, args.data, held_out=args.held_out, device=device_option(args))
     print(f"{res['rollouts']} rollouts of {res['tasks']} tasks (true = real simulator, nff = predicted):")
     report({k: v for k, v in res.items() if isinstance(v, dict)}, None, ("accuracy", "auc", "brier", "ece"))
     _write(args.json, res)
@@ -220,14 +246,10 @@ def _plan(args: argparse.Namespace) -> None:
 
     i, n = _shard(args.shard)
     if not args.merge:
-        cfg = plan.PlanConfig(setup=args.setup, fold=args.fold, candidates=args.candidates,
-                              tasks_per_template=args.tasks_per_template, seed=args.seed, analytic=args.analytic,
-                              spread=args.spread, refine=args.refine,
-                              **{k: v for k, v in (("refine_steps", args.refine_steps), ("refine_lr", args.refine_lr),
-                                                   ("touch_tolerance_px", args.touch_tolerance),
-                                                   ("touch_window", args.touch_window)) if v is not None})
-        nff = load_model(args.nff, domain="phyre")
-        clf = None if args.classifier == "none" else load_model(args.classifier, domain="phyre")
+        cfg = config_option(args, plan.PlanConfig, "plan")
+        device = device_option(args)
+        nff = load_model(args.nff, device, domain="phyre")
+        clf = None if args.classifier == "none" else load_model(args.classifier, device, domain="phyre")
         models = {"nff": fingerprint(args.nff), **({} if clf is None else {"classifier": fingerprint(args.classifier)})}
         plan.run(args.out, nff, clf, cfg, shard=(i, n), models=models)
     try:
@@ -262,7 +284,7 @@ def _devbench(args: argparse.Namespace) -> None:
     bench = devbench.load(path)
     if args.out:
         i, n = _shard(args.shard)
-        nff = devbench.with_overrides(load_model(args.nff, domain="phyre"), args.set)
+        nff = devbench.with_overrides(load_model(args.nff, device_option(args), domain="phyre"), args.set)
         meta = {"nff": fingerprint(args.nff), "set": sorted(args.set)}
         if args.jitter_px:
             meta["jitter"] = {"px": args.jitter_px, "seed": args.jitter_seed}
@@ -279,6 +301,7 @@ def _benchmark(args: argparse.Namespace) -> None:
 
     fields = {f.name for f in dataclasses.fields(benchmark.BenchmarkConfig)} - {"setup", "folds"}
     if not args.merge:
+        args.device = device_option(args)
         cfg = benchmark.BenchmarkConfig(setup=args.setup, folds=benchmark.parse_folds(args.folds),
                                         **{k: getattr(args, k) for k in fields})
         benchmark.run(args.out, cfg, shard=_shard(args.shard))
@@ -310,7 +333,8 @@ def _evaluate(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import evaluate
     from ..io import write_json
 
-    res = evaluate(args.ckpt, args.data, held_out=args.held_out, integrator=integrator_option(args))
+    res = evaluate(args.ckpt, args.data, held_out=args.held_out, integrator=integrator_option(args),
+                   device=device_option(args))
     print(f"{res['rollouts']} rollouts; per frame (model | nothing moves):")
     for t, (ce, cs, i, i0, dv) in enumerate(zip(res["center_err_median"], res["center_err_static_median"],
                                                 res["iou"], res["iou_static"], res["diverged"])):
@@ -329,7 +353,7 @@ def _rollout(args: argparse.Namespace) -> None:
     from ..domains.phyre.masks import to_rgb
 
     action = viz.parse_action(args.action)
-    model = load_model(args.ckpt, domain="phyre").eval()
+    model = load_model(args.ckpt, device_option(args), domain="phyre")
     with PhyreWorker() as w:
         true, pred, status = rollout_frames(model, w, args.task, action)
     viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), args.out)
@@ -344,7 +368,7 @@ def _field(args: argparse.Namespace) -> None:
     from ..domains.phyre.bridge import PhyreWorker
     from ..io import write_json
 
-    model = load_model(args.ckpt, domain="phyre").eval()
+    model = load_model(args.ckpt, device_option(args), domain="phyre")
     actions = field.grid_actions(args.grid, args.radius)
     panels, report = [], {}
     tasks = [t for t in args.tasks.split(",") if t]

@@ -11,9 +11,9 @@ Every model the trainer, the metrics and the planners see is a ``Simulator``:
   move (``ctx['movable']``), and integrates forward or backward in time. A force model may also define
   ``prepare(ctx) -> ctx``, called once per rollout, to compute what stays fixed during it (N-body: the
   branch network over the masses) instead of at every force evaluation. A force model whose
-  ``projects`` is True also defines ``project(q, qd, ctx) -> (q, qd)``, applied after every step of a
-  fixed-grid integrator: constraints the forces alone do not keep (PHYRE: objects must not pass through
-  each other).
+  ``projects`` is True also defines ``project(q, qd, ctx, h) -> (q, qd)``, applied after every step (of
+  length ``h``) of a fixed-grid integrator: constraints the forces alone do not keep (PHYRE: objects must
+  not pass through each other; bodies that stay slow come to rest).
 - ``DiscreteSimulator`` (Interaction Network, GCN, EGNN, SlotFormer: the paper's "w/o ODE" models): a
   learned map from the state at one frame to the state a fixed step later, applied autoregressively. It
   has no time-reversed form.
@@ -104,8 +104,8 @@ class LearnedSimulator(Simulator):
         if getattr(self.force, "projects", False):
             movable = ctx["movable"][..., None] if "movable" in ctx else None
 
-            def project(y: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-                q1, qd1 = self.force.project(y[0], y[1], ctx)
+            def project(y: tuple[torch.Tensor, torch.Tensor], h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+                q1, qd1 = self.force.project(y[0], y[1], ctx, h)
                 if movable is not None:  # objects that must not move keep their state
                     q1, qd1 = torch.where(movable > 0, q1, y[0]), torch.where(movable > 0, qd1, y[1])
                 return q1, qd1

@@ -141,7 +141,7 @@ def odeint(
     step_size: float | None = None,
     tol: float = 1e-5,
     norm: str = "all",
-    project: Callable[[State], State] | None = None,
+    project: Callable[[State, torch.Tensor], State] | None = None,
 ) -> tuple[State, int]:
     """Integrates ``func`` from ``y0`` at ``t[0]`` and returns (states at every ``t`` stacked on dim 0, nfe).
 
@@ -153,9 +153,9 @@ def odeint(
         step_size: substep length for fixed-grid methods.
         tol: relative and absolute tolerance of the adaptive method.
         norm: the adaptive method's error norm, ``"all"`` or ``"each"`` (``IntegratorConfig.norm``).
-        project: applied to the state after every substep (a constraint projection); fixed-grid methods
-            only. Velocity Verlet keeps the acceleration it computed before the projection for its next
-            half kick.
+        project: ``project(y, h)`` applied to the state after every substep of length ``h`` (a constraint
+            projection); fixed-grid methods only. Velocity Verlet keeps the acceleration it computed before
+            the projection for its next half kick.
 
     Returns:
         ``(ys, nfe)``: ``ys[j]`` is ``[T, *y0[j].shape]``; ``nfe`` counts vector-field evaluations.
@@ -196,7 +196,7 @@ def odeint(
             else:
                 y = rk_step(counted, FIXED_GRID[method], tk + i * h, y, h)
             if project is not None:
-                y = project(y)
+                y = project(y, h)
         for j, yj in enumerate(y):
             out[j].append(yj)
     return tuple(torch.stack(o) for o in out), counted.nfe

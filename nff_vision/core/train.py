@@ -133,7 +133,7 @@ def warn_if_emulated_bf16(cfg: TrainConfig, device: torch.device) -> None:
     if cfg.autocast_bf16 and device.type == "cpu" and not native_bf16_cpu():
         warnings.warn(f"bf16 autocast is on, but this CPU ({torch.backends.cpu.get_cpu_capability()}) has no native "
                       "bf16: matmuls are emulated and training runs many times slower than in fp32; consider "
-                      "--set train.autocast_bf16=false (in I-PHYRE planning's refinement: --refine-fp32)", RuntimeWarning,
+                      "--set train.autocast_bf16=false (in I-PHYRE planning's refinement: --refine-bf16 false)", RuntimeWarning,
                       stacklevel=3)
 
 

@@ -58,9 +58,9 @@ def test_a_projection_needs_a_fixed_grid_integrator():
 
     y0 = (torch.zeros(1), torch.ones(1))
     with pytest.raises(ValueError, match="fixed-grid"):
-        odeint(lambda t, y: (y[1], -y[0]), y0, torch.tensor([0.0, 1.0]), "adaptive", project=lambda y: y)
+        odeint(lambda t, y: (y[1], -y[0]), y0, torch.tensor([0.0, 1.0]), "adaptive", project=lambda y, h: y)
     (x, v), _ = odeint(lambda t, y: (y[1], torch.zeros(1)), y0, torch.tensor([0.0, 1.0]), "euler", 0.25,
-                       project=lambda y: (y[0].clamp(max=0.5), y[1]))
+                       project=lambda y, h: (y[0].clamp(max=0.5), y[1]))
     assert float(x[-1]) == 0.5  # a wall at 0.5: every step was projected
 
 
@@ -74,10 +74,10 @@ def test_the_projection_reuses_the_last_force_evaluations_geometry_without_chang
         cached = model.rollout(q0, torch.zeros_like(q0), ctx, times)
         project, fresh_calls = model.force.project, []
 
-        def fresh(q, qd, c):
+        def fresh(q, qd, c, h):
             fresh_calls.append(model.force._geometry is not None and model.force._geometry[0] is q)
             model.force._geometry = None  # forget it: computed afresh
-            return project(q, qd, c)
+            return project(q, qd, c, h)
 
         model.force.project = fresh
         again = model.rollout(q0, torch.zeros_like(q0), ctx, times)

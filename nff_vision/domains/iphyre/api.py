@@ -17,6 +17,7 @@ from ...core.experiment import Experiment, read_experiment
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit, segment_loss
+from ...runtime import model_device
 from .data import ANGLE_SCALE, load, load_trajectories, to_trajectories
 
 
@@ -76,9 +77,12 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: Experime
 
 @torch.no_grad()
 def rollout(model: torch.nn.Module, traj: Trajectories, frames: int | None = None, batch: int = 200) -> torch.Tensor:
-    """``[S, T, N, 3]`` predicted ``q`` of every trajectory from its first frame (everything at rest)."""
+    """``[S, T, N, 3]`` predicted ``q`` of every trajectory from its first frame (everything at rest), on the
+    model's device, returned on the CPU."""
     model.eval()
-    out = [model.simulate(traj.select(slice(i, i + batch)), frames=frames)[0] for i in range(0, len(traj), batch)]
+    dev = model_device(model)
+    out = [model.simulate(traj.select(slice(i, i + batch)).to(dev), frames=frames)[0].cpu()
+           for i in range(0, len(traj), batch)]
     return torch.cat(out)
 
 
@@ -182,7 +186,8 @@ def constant_velocity(traj: Trajectories) -> torch.Tensor:
 
 
 def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
-             splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True) -> dict[str, dict[str, Any]]:
+             splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True,
+             device: str = "cpu") -> dict[str, dict[str, Any]]:
     """Table 1 I-PHYRE columns: every trajectory rolled out from its initial state (the true elimination
     times given); ``<split>_static`` is the constant-velocity baseline (everything starts at rest). Each row
     also says how often the rollouts get the play's outcome right (``outcome``: what planning relies on).
@@ -194,7 +199,7 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
     """
     from ...core.checkpoint import load_model
 
-    model = load_model(ckpt, domain="iphyre") if not isinstance(ckpt, torch.nn.Module) else ckpt
+    model = load_model(ckpt, device, domain="iphyre") if not isinstance(ckpt, torch.nn.Module) else ckpt
     out: dict[str, dict[str, Any]] = {}
     for split in splits:
         path = Path(data_dir) / f"{split}.npz"

@@ -28,6 +28,7 @@ from ...config import config_diff, from_dict, to_dict
 from ...core.data import Trajectories
 from ...core.train import TrainConfig, fit
 from ...io import write_json
+from ...runtime import model_device
 from . import games as G
 from .api import dynamic_loss
 from .data import stack, to_trajectories
@@ -97,22 +98,23 @@ def score(model: torch.nn.Module, scene: Trajectories, game: str, actions: np.nd
     """``[K]`` predicted depth of the shallowest ball's deepest point (canvas units; > 1: every ball out).
 
     Candidates leave the batch once decided: every ball out, a diverged state, or everything at rest
-    with no elimination still to come (nothing will move again).
+    with no elimination still to come (nothing will move again). Rolled out on the model's device.
     """
     model.eval()
-    batch = candidate_batch(scene, game, actions)
+    dev = model_device(model)
+    batch = candidate_batch(scene, game, actions).to(dev)
     balls = (batch.ctx["ball"] > 0.5)[0]
     moving = (batch.ctx["dynamic"] > 0)[0]
     elim = batch.ctx["elim_time"]
     last_click = torch.where(torch.isfinite(elim), elim, torch.zeros_like(elim)).amax(1)  # [K]
-    best = torch.full((len(actions),), -math.inf)
-    deepest = torch.full((len(actions), int(balls.sum())), -math.inf)
+    best = torch.full((len(actions),), -math.inf, device=dev)
+    deepest = torch.full((len(actions), int(balls.sum())), -math.inf, device=dev)
     q, qd, ctx = batch.q[:, 0], batch.qd[:, 0], dict(batch.ctx)
-    alive = torch.arange(len(actions))
+    alive = torch.arange(len(actions), device=dev)
     for start in range(0, frames - 1, chunk):
         n = min(chunk, frames - 1 - start)
-        times = torch.arange(n + 1, dtype=q.dtype) * batch.dt
-        ctx["t0"] = torch.full((len(alive),), start * batch.dt, dtype=q.dtype)
+        times = torch.arange(n + 1, dtype=q.dtype, device=dev) * batch.dt
+        ctx["t0"] = torch.full((len(alive),), start * batch.dt, dtype=q.dtype, device=dev)
         qs, qds = model.rollout(q, qd, ctx, times)
         y = qs[..., 1][:, :, balls]  # [A, n + 1, balls]
         deepest[alive] = torch.maximum(deepest[alive], torch.nan_to_num(y, nan=-math.inf).amax(1))
@@ -125,7 +127,7 @@ def score(model: torch.nn.Module, scene: Trajectories, game: str, actions: np.nd
         ctx = {k: v[keep] for k, v in ctx.items()}
         if not len(alive):
             break
-    return best.numpy()
+    return best.cpu().numpy()
 
 
 def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, seed: int) -> torch.nn.Module:
@@ -192,19 +194,20 @@ def cumulative(success: np.ndarray) -> list[float]:
 
 
 def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, progress: bool = True,
-        shard: tuple[int, int] = (0, 1)) -> dict[str, Any]:
+        shard: tuple[int, int] = (0, 1), device: str = "cpu") -> dict[str, Any]:
     """Plans every game of ``cfg`` (one record ``<out>/<game>.json`` each; finished games are skipped, and
     a record of the same config with fewer trials gets only the missing ones).
 
     ``shard = (i, n)`` plans only every n-th game from the i-th; the summary covers every record present.
     Each record keeps the sha256 of ``ckpt`` (``ckpt_sha256``) and is only extended with that checkpoint.
+    Rollouts and refinement run on ``device``.
     """
     i, n = shard
     if not 0 <= i < n:
         raise ValueError(f"shard must be i/n with 0 <= i < n, got {i}/{n}")
     from ...core.checkpoint import fingerprint, load_model, same_model
 
-    model = load_model(ckpt, step_size=cfg.step_size or None, domain="iphyre")  # step_size 0: the checkpoint's own step
+    model = load_model(ckpt, device, step_size=cfg.step_size or None, domain="iphyre")  # step_size 0: the checkpoint's own step
     sha = fingerprint(ckpt)
     out_dir = Path(out_dir)
     for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):

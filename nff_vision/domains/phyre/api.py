@@ -15,6 +15,7 @@ from ...core.data import Trajectories
 from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
+from ...runtime import model_device
 from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays
 from .render import iou, render_rollout
 from .states import SCENE, BankBuilder, is_movable, shard_motion, shard_states, states_from_shards
@@ -94,18 +95,21 @@ def predict_states(model, st: dict[str, np.ndarray], bank: BankBuilder, frames: 
     scene with the placed ball, everything at rest), ``frames`` frames ``dt`` s apart, ``batch`` rollouts at a
     time. Returns com ``[K, T, N, 2]`` px and rotation ``[K, T, N]`` rad since frame 0, and ``finite`` ``[K]``.
     A rollout with NaN or inf raises, unless ``allow_nonfinite`` (a planner then ranks it last). With
-    ``overlap``, also ``overlap_px`` ``[K]``: the deepest overlap of a movable object over the frames."""
+    ``overlap``, also ``overlap_px`` ``[K]``: the deepest overlap of a movable object over the frames.
+    Rolled out on the model's device."""
     model.attach(bank.build())
+    dev = model_device(model)
     K, N = st["obj_id"].shape
-    times = torch.arange(frames, dtype=torch.float32) * dt
+    times = torch.arange(frames, dtype=torch.float32, device=dev) * dt
     out, depth = [], []
     for lo in range(0, K, batch):
         sl = slice(lo, lo + batch)
-        q0 = torch.from_numpy(st["q"][sl, 0]).float()
-        ctx = states_context(st, sl)
-        out.append(model.rollout(q0, torch.zeros_like(q0), ctx, times)[0])
+        q0 = torch.from_numpy(st["q"][sl, 0]).float().to(dev)
+        ctx = states_context(st, sl, dev)
+        q = model.rollout(q0, torch.zeros_like(q0), ctx, times)[0]
+        out.append(q.cpu())
         if overlap:
-            depth.append(model.overlap(torch.nan_to_num(out[-1]), ctx) * SCENE)
+            depth.append((model.overlap(torch.nan_to_num(q), ctx) * SCENE).cpu())
     q = torch.cat(out).double().numpy()
     finite = np.isfinite(q).reshape(K, -1).all(1)
     if not finite.all():
@@ -120,11 +124,13 @@ def predict_states(model, st: dict[str, np.ndarray], bank: BankBuilder, frames: 
     return res
 
 
-def states_context(st: dict[str, np.ndarray], sl: slice = slice(None)) -> dict[str, torch.Tensor]:
-    """The model context of the rollouts ``sl`` of ``shard_states`` arrays ``st``."""
-    return {"obj_id": torch.from_numpy(st["obj_id"][sl]), "color": torch.from_numpy(st["color"][sl].astype(np.int64)),
-            "theta0": torch.from_numpy(st["theta0"][sl]).float(),
-            "movable": torch.from_numpy(is_movable(st["color"][sl])).float()}
+def states_context(st: dict[str, np.ndarray], sl: slice = slice(None),
+                   device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """The model context of the rollouts ``sl`` of ``shard_states`` arrays ``st``, on ``device``."""
+    ctx = {"obj_id": torch.from_numpy(st["obj_id"][sl]), "color": torch.from_numpy(st["color"][sl].astype(np.int64)),
+           "theta0": torch.from_numpy(st["theta0"][sl]).float(),
+           "movable": torch.from_numpy(is_movable(st["color"][sl])).float()}
+    return {k: v.to(device) for k, v in ctx.items()}
 
 
 @torch.no_grad()
@@ -136,8 +142,9 @@ def overlap_shard(model, shard: Shard) -> dict[str, np.ndarray]:
     bank = BankBuilder()
     st = shard_states(shard, bank)
     pred = predict_states(model, st, bank, shard.images.shape[1], overlap=True)
-    q = torch.from_numpy(st["q"]).float()
-    real = model.overlap(q, states_context(st)).double().numpy() * SCENE
+    dev = model_device(model)
+    q = torch.from_numpy(st["q"]).float().to(dev)
+    real = model.overlap(q, states_context(st, device=dev)).double().cpu().numpy() * SCENE
     return {"real": real, "predicted": pred["overlap_px"]}
 
 
@@ -187,13 +194,15 @@ def held_out_shards(ckpt: str | os.PathLike, ds: PhyreDataset) -> list[int]:
 
 
 def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[int] | None = None,
-             progress: bool = True, held_out: bool = False, integrator=None) -> dict[str, list[float]]:
+             progress: bool = True, held_out: bool = False, integrator=None,
+             device: str = "cpu") -> dict[str, list[float]]:
     """Centre error (mean and median over rollouts) and IoU (mean) per frame, model and "nothing moves", and
     the fraction of diverged rollouts, on ``shards`` (or on the tasks the checkpoint's training held out, with
-    ``held_out``). ``integrator`` (``IntegratorConfig``) replaces the checkpoint's at test time."""
+    ``held_out``). ``integrator`` (``IntegratorConfig``) replaces the checkpoint's at test time; rollouts run
+    on ``device``."""
     from tqdm import tqdm
 
-    model = load_model(ckpt, integrator=integrator, domain="phyre")
+    model = load_model(ckpt, device, integrator=integrator, domain="phyre")
     ds = PhyreDataset(data_dir)
     ds.require_complete()
     if held_out:
@@ -271,11 +280,12 @@ def classifier_loss(model, batch, cfg) -> torch.Tensor:
 
 
 def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ClassifierExperiment,
-                     progress: bool = True, shards: list[int] | None = None) -> Path:
+                     progress: bool = True, shards: list[int] | None = None, device: str = "cpu") -> Path:
     """Trains the rollout classifier on the real rollouts of a dataset's training tasks (validation on the
     held-out tasks, by the NFF's split rule); returns ``model.pt``, the best validation epoch's weights.
     Solved rollouts end early in phyre; the classifier sees them padded with their last frame."""
     ds = PhyreDataset(data_dir)
+    ds.require_labels()
     tr_idx, val_idx = split_tasks(ds, exp.val_tasks)
     if shards is not None:
         tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
@@ -287,9 +297,9 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
         if t is not None:
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
     if exp.rollouts != "true":
-        nff = load_model(exp.nff, domain="phyre").eval()
+        nff = load_model(exp.nff, device, domain="phyre").eval()
         tr, val = (None if t is None else with_predictions(nff, t, bank, exp.rollouts == "both") for t in (tr, val))
-    model = create_model(exp.model, exp.model_config).attach(bank.build())
+    model = create_model(exp.model, exp.model_config).to(device).attach(bank.build())
     meta = {"data": str(data_dir), "experiment": to_dict(exp), "train_tasks": len(tr_idx),
             "val_task_ids": [ds.entries[i]["task"] for i in val_idx], "n_train": len(tr),
             "solved_fraction": float((tr.ctx["status"] > 0).float().mean())}
@@ -303,16 +313,17 @@ def predicted_rollouts(nff, traj: Trajectories, bank: BankBuilder, batch: int = 
     sees (``predict_states``); a rollout that diverges stays at frame 0, as the planner ranks it. Padding
     objects keep their (ignored) values."""
     nff.attach(bank.build())
+    dev = model_device(nff)
     q = traj.q.clone()
-    times = traj.times()
+    times = traj.times().to(dev)
     for lo in range(0, len(traj), batch):  # shards are contiguous: a slice's padding is mostly shared
-        part = traj.select(slice(lo, lo + batch)).compact()
+        part = traj.select(slice(lo, lo + batch)).compact().to(dev)
         n = part.q.shape[2]
         ctx = {**part.ctx, "valid": part.valid}
         pred = nff.rollout(part.q[:, 0], torch.zeros_like(part.q[:, 0]), ctx, times)[0].float()
         bad = ~torch.isfinite(pred).flatten(1).all(1)
         pred[bad] = part.q[bad, :1].expand(-1, traj.n_frames, -1, -1)
-        q[lo:lo + len(part), :, :n] = pred
+        q[lo:lo + len(part), :, :n] = pred.to(q.device)
     return dataclasses.replace(traj, q=q, qd=torch.zeros_like(q))
 
 
@@ -394,16 +405,18 @@ def score_shard(nff, classifier, shard: Shard) -> dict[str, np.ndarray]:
 
 
 def evaluate_scorers(nff_ckpt, classifier_ckpt, data_dir, shards: list[int] | None = None, held_out: bool = False,
-                     progress: bool = True) -> dict[str, dict[str, float]]:
+                     progress: bool = True, device: str = "cpu") -> dict[str, dict[str, float]]:
     """Accuracy, AUC and calibration of the classifier and the analytic scorer on real and NFF-predicted
-    rollouts of ``shards`` (or, with ``held_out``, of the tasks the classifier's training held out)."""
+    rollouts of ``shards`` (or, with ``held_out``, of the tasks the classifier's training held out); both
+    models run on ``device``."""
     from tqdm import tqdm
 
     from .goal import TOLERANCE_PX
 
-    nff, clf = load_model(nff_ckpt, domain="phyre").eval(), load_model(classifier_ckpt, domain="phyre").eval()
+    nff, clf = (load_model(c, device, domain="phyre") for c in (nff_ckpt, classifier_ckpt))
     ds = PhyreDataset(data_dir)
     ds.require_complete()
+    ds.require_labels()
     if held_out:
         shards = held_out_shards(classifier_ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards

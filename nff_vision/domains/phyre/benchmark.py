@@ -50,6 +50,7 @@ class BenchmarkConfig:
     candidates: int = 1000
     plan_tasks_per_template: int = 0  # 0 = every test task of the fold
     workers: int = 2  # simulator processes of the generate stage
+    device: str = "cpu"  # torch device of training and planning (cpu or cuda)
 
     def __post_init__(self) -> None:
         self.folds, self.nff_set, self.classifier_set = tuple(self.folds), tuple(self.nff_set), tuple(self.classifier_set)
@@ -58,6 +59,9 @@ class BenchmarkConfig:
         bad = [f for f in self.folds if not 0 <= f <= 9]
         if bad or not self.folds:
             raise ValueError(f"--folds: phyre has folds 0-9, got {list(self.folds) or 'none'}")
+
+
+RESOURCES = ("workers", "device")  # how a fold is computed, not what: a resumed benchmark may change them
 
 
 def parse_folds(spec: str) -> tuple[int, ...]:
@@ -81,13 +85,13 @@ def commands(cfg: BenchmarkConfig, fold: int, d: Path) -> dict[str, list[str]]:
                      "--actions-per-task", str(cfg.actions_per_task), "--max-scan", str(cfg.max_scan),
                      "--workers", str(cfg.workers)],
         "train": ["train", "--data", str(d / "data"), "--config", cfg.nff_config, "--out", str(d / "nff"),
-                  *sets("--set", cfg.nff_set)],
+                  *sets("--set", cfg.nff_set), "--device", cfg.device],
         "train-classifier": ["train-classifier", "--data", str(d / "data"), "--config", cfg.classifier_config,
-                             "--out", str(d / "classifier"), *sets("--set", cfg.classifier_set)],
+                             "--out", str(d / "classifier"), *sets("--set", cfg.classifier_set), "--device", cfg.device],
         "plan": ["plan", "--setup", cfg.setup, "--fold", str(fold), "--candidates", str(cfg.candidates),
                  "--tasks-per-template", str(cfg.plan_tasks_per_template), "--nff", str(d / "nff" / "model.pt"),
                  "--classifier", str(d / "classifier" / "model.pt"), "--out", str(d / "plan"),
-                 "--json", str(d / "plan.json")],
+                 "--json", str(d / "plan.json"), "--device", cfg.device],
     }
 
 
@@ -112,7 +116,8 @@ def run(out: str | os.PathLike, cfg: BenchmarkConfig, shard: tuple[int, int] = (
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta, wanted = out / "benchmark.json", json.loads(json.dumps(to_dict(cfg)))
-    if meta.exists() and read_json(meta) != wanted:
+    recipe = lambda c: {k: v for k, v in c.items() if k not in RESOURCES}  # noqa: E731
+    if meta.exists() and recipe(read_json(meta)) != recipe(wanted):
         raise ValueError(f"{meta} belongs to a benchmark with another config ({read_json(meta)}); "
                          "resume it with the same flags, or use a new --out")
     write_json(meta, wanted)

@@ -17,6 +17,7 @@ from torch import nn
 
 from ...core.data import Trajectories
 from ...core.registry import register_model
+from ...runtime import model_device
 from .frames import N_CHANNELS, FrameRenderer, frames_from_states
 from .states import MaskBank
 
@@ -96,13 +97,15 @@ class RolloutClassifier(nn.Module):
     def predict(self, obj_id: torch.Tensor, color: torch.Tensor, com: torch.Tensor, rotation: torch.Tensor,
                 batch: int = 256) -> torch.Tensor:
         """P(solved) ``[B]`` of rollouts given as motions: com ``[B, frames, N, 2]`` px, rotation
-        ``[B, frames, N]`` rad since frame 0 (real or predicted), obj_id and color ``[B, N]``."""
+        ``[B, frames, N]`` rad since frame 0 (real or predicted), obj_id and color ``[B, N]``; rendered and
+        judged on the classifier's device, returned on the CPU."""
         self._check()
+        dev = model_device(self)
         out = []
         for lo in range(0, len(obj_id), batch):
             s = slice(lo, lo + batch)
-            x = self.renderer.render(obj_id[s], color[s], self.select(com[s]), self.select(rotation[s]))
-            out.append(torch.sigmoid(self(x)))
+            x = self.renderer.render(obj_id[s], color[s], self.select(com[s]).to(dev), self.select(rotation[s]).to(dev))
+            out.append(torch.sigmoid(self(x)).cpu())
         return torch.cat(out) if out else torch.zeros(0)
 
     def _check(self) -> None:

@@ -28,9 +28,12 @@ velocities           [K, T, N, 3] f4      vx, vy, angular velocity at each frame
 ball_radius          [K] f8               radius of the placed ball
 scene_*              see ObjectShapes     body-frame geometry of the N - 1 scene objects
 scanned              [] i8                candidates simulated to fill the quotas
+object_masks         [K, T, N, 256, 32]   imported videos only (``mask_video.py``; no ``scene_*``): the
+                     u1                   per-object masks, bit-packed along rows
 ===================  ===================  ===============================================================
 
-Masks are not stored: ``Shard.masks(k)`` rasterises them exactly from ``poses`` and the geometry.
+Masks of generated shards are not stored: ``Shard.masks(k)`` rasterises them exactly from ``poses`` and
+the geometry. An imported shard has no actions (zeros; ``cache_index`` -1) and may hold status 0 (unknown).
 Padding repeats the last frame, so a solved rollout does not end in a tell-tale blank; use ``lengths``
 (never the padding) to know which frames are real.
 """
@@ -46,12 +49,13 @@ import numpy as np
 
 from ...config import from_dict, to_dict
 from ...io import DataFileError, atomic_path, read_npz, sha256_file, write_json, write_npz
-from .masks import ObjectShapes, object_colors, rasterize
+from .masks import SIZE, ObjectShapes, object_colors, rasterize
 
 FORMAT = 1
 MAX_STEPS = 1000  # phyre simulates at most 1000 steps (60 per second)
 SHARD_FIELDS = ("task_id", "actions", "cache_index", "statuses", "lengths", "images", "features", "poses",
-                "velocities", "ball_radius", "scanned") + tuple("scene_" + f for f in ObjectShapes.FIELDS)
+                "velocities", "ball_radius", "scanned")
+GEOMETRY_FIELDS = tuple("scene_" + f for f in ObjectShapes.FIELDS)  # a generated shard's (absent if imported)
 
 
 def user_cache_dir() -> Path:
@@ -225,11 +229,22 @@ class Shard:
     def task(self) -> str:
         return str(self.arrays["task_id"])
 
+    @property
+    def imported(self) -> bool:
+        """Whether the shard holds imported mask videos (``mask_video.py``) rather than phyre's geometry."""
+        return "object_masks" in self.arrays
+
     def shapes(self, k: int) -> ObjectShapes:
+        if self.imported:
+            raise ValueError(f"{self.path}: an imported mask video has masks, not body geometry")
         return ObjectShapes.from_arrays(self.arrays, prefix="scene_").with_ball(float(self.ball_radius[k]))
 
     def masks(self, k: int, frames: slice | None = None) -> np.ndarray:
-        """Per-object masks ``[T, N, 256, 256]`` bool of rollout ``k`` (exactly phyre's per-object rasters)."""
+        """Per-object masks ``[T, N, 256, 256]`` bool of rollout ``k`` (exactly phyre's per-object rasters, or
+        an imported video's own masks)."""
+        if self.imported:
+            packed = self.object_masks[k] if frames is None else self.object_masks[k][frames]
+            return np.unpackbits(packed, axis=-1, count=SIZE).astype(bool)
         poses = self.poses[k] if frames is None else self.poses[k][frames]
         return rasterize(self.shapes(k), poses)
 
@@ -247,8 +262,16 @@ def check_shard(arrays: dict[str, np.ndarray], where: str) -> None:
     for name, shape in expect.items():
         if arrays[name].shape != shape:
             raise DataFileError(f"{where}: field {name!r} has shape {arrays[name].shape}, expected {shape}")
-    if not set(np.unique(arrays["statuses"]).tolist()) <= {-1, 1}:
-        raise DataFileError(f"{where}: field 'statuses' holds values other than -1/1")
+    imported = "object_masks" in arrays
+    if imported and arrays["object_masks"].shape != (K, T, N, 256, 32):
+        raise DataFileError(f"{where}: field 'object_masks' has shape {arrays['object_masks'].shape}, "
+                            f"expected {(K, T, N, 256, 32)}")
+    missing = [f for f in GEOMETRY_FIELDS if f not in arrays]
+    if not imported and missing:
+        raise DataFileError(f"{where}: missing field(s) {missing}")
+    labels = {-1, 0, 1} if imported else {-1, 1}  # 0: an imported video without a label
+    if not set(np.unique(arrays["statuses"]).tolist()) <= labels:
+        raise DataFileError(f"{where}: field 'statuses' holds values other than {sorted(labels)}")
     if ((arrays["lengths"] < 1) | (arrays["lengths"] > T)).any():
         raise DataFileError(f"{where}: field 'lengths' outside [1, {T}]")
     for name in ("features", "poses", "velocities"):
@@ -287,6 +310,14 @@ class PhyreDataset:
                                 f"{len(self.manifest['tasks'])} task shards written; finish it by running the "
                                 "same `nff phyre generate --out` again (it resumes)")
 
+    def require_labels(self) -> None:
+        """Refuses, naming the first such task, a dataset with rollouts of unknown outcome (status 0: mask
+        videos imported without ``status``), which a solved/not-solved scorer cannot learn from or be judged on."""
+        unknown = [e["task"] for e in self.entries if 0 in e["statuses"]]
+        if unknown:
+            raise DataFileError(f"{self.root}: task {unknown[0]} ({len(unknown)} task(s) in all) has rollouts of "
+                                "unknown outcome (status 0); import them with a 'status' field")
+
     def shard(self, i: int, verify: bool = True) -> Shard:
         e = self.entries[i]
         path = self.root / e["file"]
@@ -314,7 +345,7 @@ def _manifest(cfg: GenerateConfig, cache_sha: str, tasks: list[str], done: dict[
             "shards": [done[t] for t in tasks if t in done]}
 
 
-def _entry(task_id: str, arrays: dict[str, np.ndarray], sha: str, size: int) -> dict:
+def manifest_entry(task_id: str, arrays: dict[str, np.ndarray], sha: str, size: int) -> dict:
     return {"task": task_id, "file": shard_name(task_id), "sha256": sha, "bytes": size,
             "actions": arrays["actions"].tolist(), "cache_index": arrays["cache_index"].tolist(),
             "statuses": arrays["statuses"].tolist(), "lengths": arrays["lengths"].tolist(),
@@ -378,7 +409,7 @@ def generate(out: str | os.PathLike, cfg: GenerateConfig, workers: int = 2, prog
             arrays = collect_task(worker, handles[key], index[task_id], task_id, cache, cfg)
             path = out / shard_name(task_id)
             sha = write_npz(path, arrays)
-            return task_id, _entry(task_id, arrays, sha, path.stat().st_size)
+            return task_id, manifest_entry(task_id, arrays, sha, path.stat().st_size)
 
         write_json(out / "manifest.json", _manifest(cfg, cache_sha, tasks, done))
         bar = tqdm(total=len(tasks), initial=len(done), desc=f"phyre {cfg.setup} fold {cfg.fold}", unit="task",

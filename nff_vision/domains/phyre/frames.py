@@ -34,22 +34,31 @@ class FrameRenderer:
         self.px = SCENE / res  # scene px per output pixel
         self.weight = SUBSAMPLE ** 2 / self.px ** 2
 
+    def to(self, device: torch.device | str) -> "FrameRenderer":
+        """Moves the renderer's tables to ``device`` (where it renders; a no-op if they are there)."""
+        if self.offset.device != torch.device(device):
+            self.owner, self.offset, self.start = (t.to(device) for t in (self.owner, self.offset, self.start))
+        return self
+
     def points(self, obj_id: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """For objects ``obj_id`` ``[M]``: the owning object ``[Q]`` (index into M) and offsets ``[Q, 2]``."""
+        dev = obj_id.device
+        self.to(dev)
         lo, hi = self.start[obj_id], self.start[obj_id + 1]
         n = hi - lo
-        which = torch.repeat_interleave(torch.arange(len(obj_id)), n)
+        which = torch.repeat_interleave(torch.arange(len(obj_id), device=dev), n)
         first = torch.repeat_interleave(lo - torch.cumsum(n, 0) + n, n)
-        idx = first + torch.arange(int(n.sum()))
+        idx = first + torch.arange(int(n.sum()), device=dev)
         return which, self.offset[idx]
 
     def render(self, obj_id: torch.Tensor, color: torch.Tensor, com: torch.Tensor, rotation: torch.Tensor,
                valid: torch.Tensor | None = None) -> torch.Tensor:
         """Frames ``[B, T, 6, res, res]`` from obj_id, color ``[B, N]``, com ``[B, T, N, 2]`` (px) and rotation
         ``[B, T, N]`` (rad since frame 0); objects with ``valid`` False (padding) are not drawn. An object
-        that does not move is splatted once and added to every frame."""
+        that does not move is splatted once and added to every frame. Rendered on ``com``'s device."""
         B, T, N = rotation.shape
-        valid = torch.ones(B, N, dtype=torch.bool) if valid is None else valid.bool()
+        obj_id, color = obj_id.to(com.device), color.to(com.device)
+        valid = torch.ones(B, N, dtype=torch.bool, device=com.device) if valid is None else valid.bool().to(com.device)
         still = ((com - com[:, :1]).abs().amax((1, 3)) == 0) & ((rotation - rotation[:, :1]).abs().amax(1) == 0)
         R = self.res
         moving = self._splat(obj_id, color, com, rotation, valid & ~still).view(B, T, N_CHANNELS, R, R)
@@ -60,7 +69,7 @@ class FrameRenderer:
         """Bilinear splat of the objects with ``draw`` ``[B, N]`` into a flat ``[B·T·6·res·res]`` tensor."""
         B, T, N = rotation.shape
         R = self.res
-        out = torch.zeros(B * T * N_CHANNELS * R * R)
+        out = torch.zeros(B * T * N_CHANNELS * R * R, device=com.device)
         bn = draw.reshape(-1).nonzero()[:, 0]  # drawn (b, n), flattened
         if len(bn) == 0:
             return out
@@ -76,7 +85,7 @@ class FrameRenderer:
         u0, v0 = u.floor(), v.floor()
         fu, fv = u - u0, v - v0
         u0, v0 = u0.long(), v0.long()
-        base = ((b[:, None] * T + torch.arange(T)[None]) * N_CHANNELS + chan[:, None]) * R * R  # [Q, T]
+        base = ((b[:, None] * T + torch.arange(T, device=com.device)[None]) * N_CHANNELS + chan[:, None]) * R * R  # [Q, T]
         idx, wts = [], []
         for du, dv, w in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
             uu, vv = u0 + du, v0 + dv

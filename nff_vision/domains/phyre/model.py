@@ -81,6 +81,13 @@ class PhyreNFFConfig:
     # True: gravity is a learned parameter starting at ``gravity`` (every checkpoint before 2026-12-22); False:
     # fixed at ``gravity`` (phyre's), so the contacts must learn to carry the true weight
     learn_gravity: bool = True
+    # bodies come to rest (not in the paper; a test-time setting): a movable object within ``contact_margin``
+    # of something whose speed (linear, and rho * omega) stays below ``rest_speed_px`` px/s for ``rest_time`` s
+    # has its velocity set to zero until something pushes it faster again, as phyre's Box2D puts slow bodies
+    # to sleep (about half of the moving objects' states in the second half of phyre's rollouts have exactly
+    # zero velocity); 0 = off (every checkpoint before 2026-12-22)
+    rest_speed_px: float = 0.0
+    rest_time: float = 0.5
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -184,10 +191,39 @@ class PhyreForce(nn.Module):
     @property
     def projects(self) -> bool:
         """Whether ``LearnedSimulator`` applies ``project`` after every integration step."""
-        return self.cfg.project_contacts
+        return self.cfg.project_contacts or self.cfg.rest_speed_px > 0
 
-    def project(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]
+    def project(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], h: torch.Tensor | float = 0.0
                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """After an integration step of length ``h``: non-penetration (``project_contacts``, ``separate``),
+        then bodies that stayed slow come to rest (``rest_speed_px``, ``rest``). ``[B, N, 3]`` each."""
+        last = self._geometry
+        if last is not None and last[0] is q and last[1] is ctx:
+            g = last[2]  # the geometry of the force evaluation at these very positions
+        else:
+            g = self.pair_geometry(q, ctx, self.objects(q, qd, ctx))
+        self._geometry = None
+        if self.cfg.project_contacts:
+            q, qd = self.separate(q, qd, ctx, g)
+        if self.cfg.rest_speed_px > 0:
+            qd = self.rest(qd, ctx, g, h)
+        return q, qd
+
+    def rest(self, qd: torch.Tensor, ctx: dict[str, torch.Tensor], g: dict, h: torch.Tensor | float) -> torch.Tensor:
+        """``qd`` ``[B, N, 3]`` with the bodies at rest set to zero: those within ``contact_margin`` of another
+        object or a wall (pair geometry ``g``) that have been slower than ``rest_speed_px`` for ``rest_time``
+        s. The time each has been slow lives in ``ctx['still_s']`` ``[B, N]`` (``PhyreSimulator.prepare``)."""
+        B, N = qd.shape[:2]
+        near = g["geo"]["gap"] < self.cfg.contact_margin
+        touching = torch.zeros(B * N, dtype=torch.bool, device=qd.device)
+        touching[(g["b"] * N + g["q"])[near]] = True
+        v = self.cfg.rest_speed_px / contact.SCENE
+        slow = (qd[..., :2].norm(dim=-1) < v) & (qd[..., 2].abs() < v) & touching.view(B, N)
+        ctx["still_s"] = torch.where(slow, ctx["still_s"] + abs(float(h)), torch.zeros_like(ctx["still_s"]))
+        return torch.where((ctx["still_s"] >= self.cfg.rest_time)[..., None], torch.zeros_like(qd), qd)
+
+    def separate(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], g: dict
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Non-penetration ``[B, N, 3]`` -> ``[B, N, 3]``: every movable object whose outline lies more than
         ``PROJECT_SLOP_PX`` inside another object or a wall is moved out along the contact normal by that
         depth, and its velocity into the contact (relative to the source) is removed. Between two movable
@@ -195,12 +231,6 @@ class PhyreForce(nn.Module):
         an object in several overlaps moves by their mean. The network still decides restitution and friction
         before objects meet; this only forbids passing through (a predicted touch is then a real touch)."""
         B, N = q.shape[:2]
-        last = self._geometry
-        if last is not None and last[0] is q and last[1] is ctx:
-            g = last[2]  # the geometry of the force evaluation at these very positions
-        else:
-            g = self.pair_geometry(q, ctx, self.objects(q, qd, ctx))
-        self._geometry = None
         depth = -g["geo"]["gap"] - PROJECT_SLOP_PX / contact.SCENE
         pen = depth > 0
         if not bool(pen.any()):
@@ -285,7 +315,7 @@ class PhyreForce(nn.Module):
         rho, omega, cos, sin = obj["rho"], obj["omega"], obj["cos"], obj["sin"]
         N = q.shape[1]
         g = self.pair_geometry(q, ctx, obj)
-        if self.cfg.project_contacts:  # Verlet projects the very positions it last evaluated forces at
+        if self.projects:  # Verlet projects the very positions it last evaluated forces at
             self._geometry = (q, ctx, g)
         b, qi, si, obj_s, is_wall, zero, geo = g["b"], g["q"], g["s"], g["obj_s"], g["is_wall"], g["zero"], g["geo"]
         q_pos, s_pos, s_cos, s_sin = g["q_pos"], g["s_pos"], g["s_cos"], g["s_sin"]
@@ -394,6 +424,8 @@ class PhyreSimulator(LearnedSimulator):
         out["mov_b"], out["mov_i"] = (ctx["movable"] > 0).nonzero(as_tuple=True)
         out["static"] = self.force.static_features(out)  # [B, N, Fs]
         out["query_term"] = self.force.field.query_term(out["static"].view(1, -1, out["static"].shape[-1]))
+        if self.force.cfg.rest_speed_px > 0:
+            out["still_s"] = torch.zeros(ids.shape, device=q0.device)  # how long each body has been slow
         return out
 
     def rollout(self, q0, qd0, ctx, times):

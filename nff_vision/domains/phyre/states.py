@@ -24,6 +24,7 @@ from ...core.data import Trajectories
 from ...vision.encoder import SparseMasks
 from . import contact
 from .dataset import PhyreDataset, Shard
+from .mask_video import disc_radius, mask_key
 from .masks import ObjectShapes, object_colors, rasterize
 
 if TYPE_CHECKING:
@@ -154,6 +155,10 @@ def shard_states(shard: Shard, bank: BankBuilder, frames: int | None = None) -> 
     for k in range(K):
         masks = shard.masks(k, slice(0, 1))[0]  # [N, 256, 256] at frame 0
         com = shard.features[k, 0, :, :2].astype(np.float64) * SCENE
+        if shard.imported:  # a mask video: objects known by their masks alone
+            for n in range(N):
+                obj_id[k, n] = bank.add(mask_key(masks[n]), masks[n], com[n], disc_radius(masks[n]))
+            continue
         discs = disc_radii(shard.shapes(k))
         for n in range(N):
             key = ("ball", float(shard.ball_radius[k])) if n == N - 1 else (shard.task, n)
