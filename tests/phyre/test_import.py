@@ -99,3 +99,16 @@ def test_a_bad_video_file_is_named_by_file_and_field(real, tmp_path):
         assert not (tmp_path / f"out_{name}").exists()  # nothing written for a bad file
     with pytest.raises(DataFileError, match="is in more than one file"):
         import_videos([files[0], files[0]], tmp_path / "twice")
+
+
+def test_the_example_video_imports_and_shows_its_bar_knocked_over(tmp_path):
+    """data/examples/mask_video.npz (one real rollout of 00010:495 as masks only) needs no simulator."""
+    from ..paths import REPO
+
+    ds = import_videos([REPO / "data" / "examples" / "mask_video.npz"], tmp_path / "example")
+    shard = ds.shard(0)
+    assert ds.entries[0]["task"] == "00010:495" and shard.masks(0).shape == (17, 6, 256, 256)
+    turns = np.degrees(np.abs(shard_angles(shard)[0, -1] - shard_angles(shard)[0, 0]))
+    assert turns[2] > 20  # the gray bar tips over
+    found = np.array([disc_radius(m) for m in shard.masks(0, slice(0, 1))[0]])
+    assert (found[4:] > 5).all() and (found[:4] == 0).all()  # the green and red balls are discs, the rest not
