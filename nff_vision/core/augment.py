@@ -28,8 +28,6 @@ def register_augment(name: str) -> Callable[[Augment], Augment]:
 
 def get_augment(name: str) -> Augment:
     if name not in _AUGMENTS:
-        import nff_vision.domains  # noqa: F401 - registers the domains' augmentations
-    if name not in _AUGMENTS:
         raise KeyError(f"train.augment={name!r} is not a registered augmentation; known: {sorted(_AUGMENTS)}")
     return _AUGMENTS[name]
 

@@ -71,8 +71,6 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu", inte
     checkpoint's (or ``integrator``'s) method. Without ``integrator``, a checkpoint's own test-time integrator
     (``set_test_integrator``) replaces the one it was trained with. A model without an integrator refuses
     either by name. With ``domain``, a checkpoint of another domain's model is refused by name."""
-    import nff_vision.domains  # noqa: F401 - registers every model
-
     ckpt = read_checkpoint(path)
     owner = model_domain(ckpt["model_name"])
     if domain is not None and owner not in (None, domain):
@@ -104,8 +102,6 @@ def set_test_integrator(src: str | os.PathLike, dst: str | os.PathLike, integrat
     """Writes ``src`` to ``dst`` (atomically; the same path is allowed) with ``integrator`` as its test-time
     integrator, or with none (``None``: test as trained). The weights, the model config (whose integrator
     is the one it trained with) and the history are unchanged."""
-    import nff_vision.domains  # noqa: F401 - registers every model
-
     ckpt = read_checkpoint(src)
     model = create_model(ckpt["model_name"], ckpt["model_config"])
     if integrator is not None and not hasattr(model, "integrator"):

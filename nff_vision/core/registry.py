@@ -1,4 +1,8 @@
-"""Model registry: ``create_model(name, config)`` builds any registered model; checkpoints store the name."""
+"""Model registry: ``create_model(name, config)`` builds any registered model; checkpoints store the name.
+
+Passive: it imports nothing of the domains. They and the baselines register their models where the package
+is assembled (``nff_vision/__init__.py`` imports ``nff_vision.domains``), so any import of the library has
+them all."""
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -25,14 +29,10 @@ def register_model(name: str, config_cls: type,
 
 
 def list_models() -> list[str]:
-    import nff_vision.domains  # noqa: F401
-
     return sorted(_MODELS)
 
 
 def model_config_class(name: str) -> type:
-    if name not in _MODELS:
-        import nff_vision.domains  # noqa: F401 - registers the domains' models
     if name not in _MODELS:
         raise KeyError(f"unknown model {name!r}; registered models: {list_models()}")
     return _MODELS[name][0]
@@ -40,7 +40,7 @@ def model_config_class(name: str) -> type:
 
 def model_domain(name: str) -> str | None:
     """The domain model ``name`` belongs to, or None for a baseline shared by the domains."""
-    model_config_class(name)  # registers the domains' models, or names an unknown one
+    model_config_class(name)  # names an unknown one
     return _MODELS[name][2]
 
 

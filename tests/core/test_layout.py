@@ -1,0 +1,27 @@
+"""The core is domain-free: none of its modules imports a domain; the package, once imported, has every
+domain's models registered (the registry is passive)."""
+import ast
+
+from nff_vision.core.registry import list_models
+
+from ..paths import REPO
+
+
+def imported_modules(path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            yield "." * node.level + (node.module or "")
+
+
+def test_no_core_module_imports_a_domain():
+    core = sorted((REPO / "nff_vision" / "core").glob("*.py"))
+    assert len(core) > 8
+    bad = [(p.name, m) for p in core for m in imported_modules(p) if "domains" in m.split(".")]
+    assert not bad, bad
+
+
+def test_importing_the_library_registers_every_domains_models():
+    assert {"nbody_nff", "iphyre_nff", "phyre_nff", "phyre_classifier", "interaction_network"} <= set(list_models())
