@@ -11,18 +11,25 @@ TIMES = torch.linspace(0, 3, 31)
 
 
 def roll(objects, qd0=None, times=TIMES, **cfg):
+    """A rollout of ``objects`` whose contacts only push along the normal (the untrained network's output
+    layer made constant: no friction, no torque), so that what the rule does is all that stops them."""
     model, q0, ctx = scene(objects, project=True, **cfg)
     with torch.no_grad():
+        model.force.field.out.weight.zero_()
+        model.force.field.out.bias[1:] = 0.0
         return model.rollout(q0, torch.zeros_like(q0) if qd0 is None else qd0, ctx, times)
 
 
-def test_a_ball_resting_on_a_bar_comes_exactly_to_rest_and_stays_there():
+def test_a_ball_creeping_on_a_bar_comes_exactly_to_rest_and_stays_there():
     on_bar = [("bar", BLACK, 128.0, BAR_Y), (10.0, GRAY, 128.0, BAR_Y + 4 + 10)]
-    q, qd = roll(on_bar, **REST)
+    creep = torch.tensor([[[0.0, 0.0, 0.0], [1.0 / SCENE, 0.0, 0.0]]])  # 1 px/s along a frictionless bar
+    q, qd = roll(on_bar, creep, **REST)
     assert (qd[0, 10:, 1] == 0).all()  # from 1 s on: exactly at rest, as phyre's sleeping bodies are
-    assert abs(float(q[0, -1, 1, 1] - q[0, 0, 1, 1])) * SCENE < 2.0  # where it was put, on the bar
-    _, qd_free = roll(on_bar, free_torque=False)
-    assert (qd_free[0, 10:, 1, :2].norm(dim=-1) > 0).any()  # without the rule it never quite stops
+    assert abs(float(q[0, -1, 1, 0] - q[0, 0, 1, 0])) * SCENE < 1.0  # stopped within its first half second
+    assert abs(float(q[0, -1, 1, 1] - q[0, 0, 1, 1])) * SCENE < 2.0  # on the bar, where it was put
+    q_free, qd_free = roll(on_bar, creep, free_torque=False)
+    assert float(qd_free[0, -1, 1, 0]) * SCENE > 0.9  # without the rule it creeps on
+    assert float(q_free[0, -1, 1, 0] - q_free[0, 0, 1, 0]) * SCENE > 2.5
 
 
 def test_a_ball_in_flight_is_not_stopped_even_where_it_is_slow():
