@@ -2,7 +2,9 @@
 from .core import (DeepONetField, IntegratorConfig, LearnedSimulator, TrainConfig, Trajectories, create_model,
                    fit, list_models, odeint, summarize, trajectory_metrics)
 from .core.checkpoint import load_model, save_checkpoint
-from . import domains as _domains  # noqa: E402,F401 - the package assembled: every domain's models and baselines
+from .core.registry import add_loader as _add_loader
+
+_add_loader(lambda: __import__("nff_vision.domains"))  # every domain's models and baselines, at the first lookup
 
 __version__ = "0.1.0"
 __all__ = ["DeepONetField", "IntegratorConfig", "LearnedSimulator", "TrainConfig", "Trajectories", "create_model",

@@ -27,6 +27,9 @@ def register_augment(name: str) -> Callable[[Augment], Augment]:
 
 
 def get_augment(name: str) -> Augment:
+    from .registry import load_registered
+
+    load_registered()
     if name not in _AUGMENTS:
         raise KeyError(f"train.augment={name!r} is not a registered augmentation; known: {sorted(_AUGMENTS)}")
     return _AUGMENTS[name]

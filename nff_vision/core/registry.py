@@ -1,8 +1,8 @@
 """Model registry: ``create_model(name, config)`` builds any registered model; checkpoints store the name.
 
-Passive: it imports nothing of the domains. They and the baselines register their models where the package
-is assembled (``nff_vision/__init__.py`` imports ``nff_vision.domains``), so any import of the library has
-them all."""
+Passive: it imports nothing of the domains. The package, where it is assembled (``nff_vision/__init__.py``),
+hands it a loader of the domains (``add_loader``), run once at the first lookup, so that importing the library
+stays cheap and every model is there when one is asked for."""
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -12,6 +12,18 @@ from torch import nn
 from ..config import from_dict
 
 _MODELS: dict[str, tuple[type, Callable[[Any], nn.Module], str | None]] = {}
+_LOADERS: list[Callable[[], Any]] = []
+
+
+def add_loader(load: Callable[[], Any]) -> None:
+    """``load()`` registers models (and augmentations); it runs once, at the first lookup."""
+    _LOADERS.append(load)
+
+
+def load_registered() -> None:
+    """Runs the loaders not yet run."""
+    while _LOADERS:
+        _LOADERS.pop(0)()
 
 
 def register_model(name: str, config_cls: type,
@@ -29,10 +41,12 @@ def register_model(name: str, config_cls: type,
 
 
 def list_models() -> list[str]:
+    load_registered()
     return sorted(_MODELS)
 
 
 def model_config_class(name: str) -> type:
+    load_registered()
     if name not in _MODELS:
         raise KeyError(f"unknown model {name!r}; registered models: {list_models()}")
     return _MODELS[name][0]

@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 
 from ..config import to_dict
 from ..io import atomic_path, sha256_file
+from ..runtime import model_device
 from .augment import get_augment
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import Trajectories, segments
@@ -258,7 +259,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    device = next(model.parameters()).device
+    device = model_device(model)
     warn_if_emulated_bf16(cfg, device)
     segs = segments(train, cfg.segment, cfg.segment_stride).to(device)
     val_segs = segments(val, cfg.segment, cfg.segment_stride).to(device) if val is not None else None
