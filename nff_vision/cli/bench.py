@@ -7,8 +7,11 @@ import shlex
 import sys
 
 
+NAME, HELP = "bench", "baselines and ablations of the paper, side by side"
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="baselines and ablations of the paper, side by side")
+    p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
     t = v.add_parser("table", help="train/evaluate every comparison model (resumable) and rewrite its tables")
     t.add_argument("--task", choices=["nbody", "iphyre"], required=True, help="which domain's comparison table")

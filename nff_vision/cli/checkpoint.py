@@ -4,8 +4,11 @@ from __future__ import annotations
 import argparse
 
 
+NAME, HELP = "checkpoint", "checkpoints of any domain"
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("checkpoint", help="checkpoints of any domain")
+    p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
     i = v.add_parser("integrator", help="set the integrator a checkpoint is evaluated and planned with "
                                         "(its training integrator stays on record)")

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 
-from ..domains.iphyre.plan import PlanConfig
 from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
                      device_option, integrator_option, report, run_train, shipped)
 
@@ -23,8 +22,13 @@ PLAN_HELP = {  # nff iphyre plan's settings (domains.iphyre.plan.PlanConfig)
 }
 
 
+NAME, HELP = "iphyre", "I-PHYRE games (iphyre on pymunk): prediction and interactive planning"
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("iphyre", help="I-PHYRE games (iphyre on pymunk): prediction and interactive planning")
+    from ..domains.iphyre.plan import PlanConfig
+
+    p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
 
     g = v.add_parser("generate", help="play random elimination sequences: train/val/within/cross splits")
@@ -101,7 +105,7 @@ def _evaluate(a: argparse.Namespace) -> None:
 
 
 def _plan(a: argparse.Namespace) -> None:
-    from ..domains.iphyre.plan import run
+    from ..domains.iphyre.plan import PlanConfig, run
     from ..io import write_json
 
     cfg = config_option(a, PlanConfig, "plan")

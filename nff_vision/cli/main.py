@@ -9,19 +9,27 @@ from ..core.parallel import from_environment
 from . import bench, checkpoint, iphyre, nbody, phyre
 
 
-def build_parser() -> argparse.ArgumentParser:
+COMMANDS = (nbody, iphyre, phyre, bench, checkpoint)  # each: NAME, HELP, add_parser(sub)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``nff`` parser. Without ``argv``, every command's verbs; with it, only those of the command it
+    names (the first word not an option): the others are listed by name and help text, so ``nff --help``
+    and ``nff nbody ...`` never import a domain they do not use."""
     p = argparse.ArgumentParser(prog="nff", description="Neural Force Fields: learn, predict, plan.")
     sub = p.add_subparsers(dest="domain", required=True)
-    nbody.add_parser(sub)
-    iphyre.add_parser(sub)
-    phyre.add_parser(sub)
-    bench.add_parser(sub)
-    checkpoint.add_parser(sub)
+    named = None if argv is None else next((a for a in argv if not a.startswith("-")), "")
+    for command in COMMANDS:
+        if named is None or command.NAME == named:
+            command.add_parser(sub)
+        else:
+            sub.add_parser(command.NAME, help=command.HELP)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv).parse_args(argv)
     from ..runtime import configure
 
     configure()

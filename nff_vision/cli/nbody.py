@@ -8,8 +8,11 @@ from .common import (add_device_option, add_integrator_option, add_train_parser,
                      report, run_train, shipped)
 
 
+NAME, HELP = "nbody", "N-body gravitational systems (REBOUND)"
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("nbody", help="N-body gravitational systems (REBOUND)")
+    p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
 
     g = v.add_parser("generate", help="simulate the train/val/within/cross splits with REBOUND")

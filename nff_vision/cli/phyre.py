@@ -5,8 +5,6 @@ import argparse
 import dataclasses
 import time
 
-from ..domains.phyre.benchmark import SETUPS, BenchmarkConfig
-from ..domains.phyre.plan import PlanConfig
 from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
                      device_option, integrator_option, run_train, shipped)
 
@@ -33,8 +31,14 @@ PLAN_HELP = {  # nff phyre plan's settings (domains.phyre.plan.PlanConfig)
 }
 
 
+NAME, HELP = "phyre", "PHYRE ball tier through the real simulator (Python 3.9 bridge)"
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("phyre", help="PHYRE ball tier through the real simulator (Python 3.9 bridge)")
+    from ..domains.phyre.benchmark import SETUPS, BenchmarkConfig
+    from ..domains.phyre.plan import PlanConfig
+
+    p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
 
     g = v.add_parser("generate", help="sample rollout datasets (paper default: 20 templates x 20 tasks x 30)")

@@ -1,5 +1,9 @@
 """Every verb's every flag explains itself in ``--help``."""
 import argparse
+import subprocess
+import sys
+
+import pytest
 
 from nff_vision.cli.main import build_parser
 
@@ -19,3 +23,23 @@ def test_every_flag_of_every_verb_has_a_help_text():
     silent = [f"nff {' '.join(path)} {'/'.join(a.option_strings)}" for path, p in verbs for a in p._actions
               if a.option_strings and a.help in (None, "") and not isinstance(a, argparse._HelpAction)]
     assert not silent, silent
+
+
+def test_the_command_list_imports_no_domain():
+    # `nff --help` and `nff nbody ...` build only what they name: no domain package is imported for the list
+    # (a fresh interpreter, so that other tests' imports do not count)
+    code = ("import sys; from nff_vision.cli.main import build_parser; p = build_parser(['nbody', 'train']);"
+            "print(sorted(p._subparsers._group_actions[0].choices));"
+            "print([m for m in sys.modules if m.startswith('nff_vision.domains')])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert out[0] == str(sorted(["nbody", "iphyre", "phyre", "bench", "checkpoint"]))
+    assert out[1] == "[]"
+
+
+def test_a_named_command_gets_its_verbs_and_the_others_stay_listed():
+    p = build_parser(["iphyre", "plan"])
+    commands = p._subparsers._group_actions[0].choices
+    assert "plan" in commands["iphyre"]._subparsers._group_actions[0].choices
+    assert commands["phyre"]._subparsers is None  # listed by name only
+    with pytest.raises(SystemExit):
+        build_parser(["nbdy"]).parse_args(["nbdy"])  # a misspelt command is still refused by argparse
