@@ -62,6 +62,34 @@ def replace_section(path: str | os.PathLike, name: str, block: str) -> None:
         tmp.write_text(new)
 
 
+def read_section(path: str | os.PathLike, name: str) -> str:
+    """The text between ``<!-- name:begin -->`` and ``<!-- name:end -->`` of ``path``; missing markers named."""
+    text = Path(path).read_text()
+    m = re.search(f"<!-- {re.escape(name)}:begin -->\n(.*?)<!-- {re.escape(name)}:end -->", text, flags=re.S)
+    if m is None:
+        raise ValueError(f"{path} has no section <!-- {name}:begin --> ... <!-- {name}:end -->")
+    return m[1]
+
+
+def table_row(section: str, *first: str, where: str = "the section") -> list[str]:
+    """The cells of the first Markdown table row of ``section`` whose leading cells are ``first``; a row that
+    is not there is an error naming it and ``where``."""
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")] if line.lstrip().startswith("|") else []
+        if cells[:len(first)] == list(first):
+            return cells
+    raise ValueError(f"{where}: no table row starting | {' | '.join(first)} |")
+
+
+def produced_by(section: str, where: str = "the section") -> str:
+    """The command a script-written section says produced it (its first `` `...` `` after "by", or its
+    first line's leading command)."""
+    m = re.search(r"\bby\s*`([^`]+)`", section) or re.match(r"\s*`([^`]+)`", section)
+    if m is None:
+        raise ValueError(f"{where}: no `command` that produced it")
+    return m[1]
+
+
 def named_runs(specs: list[str], flag: str = "--run NAME=CKPT") -> list[tuple[str, str]]:
     """``["NAME=CKPT", ...]`` (the ablation scripts' ``--run``; ``flag`` names the option in errors) as
     ``[(name, ckpt), ...]``; bad ones named."""

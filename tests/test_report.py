@@ -59,3 +59,33 @@ def test_cached_json_measures_once_and_again_when_the_checkpoint_is_newer(tmp_pa
     os.utime(ckpt, (later, later))  # the checkpoint changed after the measurement
     cached_json(out, True, ckpt, measure)
     assert len(calls) == 3
+
+
+def test_sections_are_read_by_name_and_their_rows_and_command_found(tmp_path):
+    from nff_vision.report import produced_by, read_section, table_row
+
+    doc = tmp_path / "doc.md"
+    doc.write_text("<!-- a:begin -->\nProduced today by `python scripts/x.py --y 1` from:\n\n| run | split | v |\n"
+                   "| --- | --- | --- |\n| m | within | 0.5 ± 0.1 |\n| m | cross | 0.9 |\n<!-- a:end -->\n")
+    a = read_section(doc, "a")
+    assert produced_by(a) == "python scripts/x.py --y 1"
+    assert table_row(a, "m", "cross") == ["m", "cross", "0.9"]
+    with pytest.raises(ValueError, match="no table row starting \\| m \\| test \\|"):
+        table_row(a, "m", "test", where="doc.md section a")
+    with pytest.raises(ValueError, match="no section <!-- b:begin -->"):
+        read_section(doc, "b")
+
+
+def test_the_readme_headline_is_what_the_results_say():
+    # README's headline block is written from docs/RESULTS.md by its script; a result changed without
+    # rewriting it fails here
+    import subprocess
+    import sys
+
+    from nff_vision.report import read_section
+    from tests.paths import REPO
+
+    block = subprocess.run([sys.executable, str(REPO / "scripts/readme_headline.py"), "--print"], capture_output=True,
+                           text=True, check=True).stdout
+    assert read_section(REPO / "README.md", "headline").strip() == block.strip()
+    assert "| PHYRE: AUCCESS, cross-template fold 1" in block and "RPIN 36.58" in block
