@@ -81,6 +81,11 @@ class Trajectories:
         frames = self.n_frames if frames is None else frames
         return torch.arange(frames, dtype=self.q.dtype, device=self.q.device) * self.dt
 
+    def constant_velocity(self) -> torch.Tensor:
+        """``[S, T, N, D]`` the no-model baseline of every domain: each object carried on from its frame-0 state
+        at its frame-0 velocity (objects that start at rest stay where they are)."""
+        return self.q[:, :1] + self.times()[None, :, None, None] * self.qd[:, :1]
+
 
 def segments(traj: Trajectories, frames: int, stride: int = 1) -> Trajectories:
     """Every window of ``frames`` consecutive valid frames (starts ``stride`` apart), as trajectories.

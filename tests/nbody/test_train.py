@@ -20,18 +20,13 @@ from nff_vision.domains.nbody.data import load_npz, load_trajectories, save_npz
 from .conftest import SMALL_MODEL
 
 
-def constant_velocity(traj, frames):
-    t = traj.times(frames)[None, :, None, None]
-    return traj.q[:, :1] + t * traj.qd[:, :1]
-
-
 def test_short_training_beats_constant_velocity_on_held_out(trained, nbody_data):
     model = load_model(trained)
     within = load_trajectories(nbody_data / "within.npz").truncate(50)
     with torch.no_grad():
         pred = model.simulate(within)[0]
     nff = trajectory_metrics(pred, within.q, within.valid, within.length)["rmse"].mean()
-    cv = trajectory_metrics(constant_velocity(within, 50), within.q, within.valid, within.length)["rmse"].mean()
+    cv = trajectory_metrics(within.constant_velocity(), within.q, within.valid, within.length)["rmse"].mean()
     assert nff < 0.5 * cv, (float(nff), float(cv))
 
 

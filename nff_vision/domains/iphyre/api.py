@@ -180,11 +180,6 @@ def per_game(rmse: list[float], games: list[str]) -> dict[str, dict[str, float]]
     return dict(sorted(out.items(), key=lambda kv: -kv[1]["share"]))
 
 
-def constant_velocity(traj: Trajectories) -> torch.Tensor:
-    """``[S, T, N, 3]`` every object carried on at its frame-0 velocity (plays start at rest: nothing moves)."""
-    return traj.q[:, :1].expand_as(traj.q) + traj.qd[:, :1] * traj.times()[None, :, None, None]
-
-
 def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathLike,
              splits: tuple[str, ...] = ("within", "cross"), baseline: bool = True,
              device: str = "cpu") -> dict[str, dict[str, Any]]:
@@ -210,7 +205,7 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         t0 = time.perf_counter()
         pred = rollout(model, traj)
         wall = time.perf_counter() - t0
-        still = constant_velocity(traj)
+        still = traj.constant_velocity()  # plays start at rest: nothing moves
         official = official_metrics(pred, traj)  # every play: the official count leaves none out
         official_still = official_metrics(still, traj) if baseline else None
         finite = stayed(pred, traj.length)

@@ -116,7 +116,7 @@ def constant_velocity(data_dir: str | Path, results: str | Path, horizon: int = 
     for name, split, frames in (("within_T", "within", horizon), ("within_3T", "within", 3 * horizon),
                                 ("cross_3T", "cross", 3 * horizon)):
         traj = load_trajectories(Path(data_dir) / f"{split}.npz").truncate(frames)
-        pred = traj.q[:, :1] + traj.times()[None, :, None, None] * traj.qd[:, :1]
+        pred = traj.constant_velocity()
         out[name] = {**summarize(trajectory_metrics(pred, traj.q, traj.valid, traj.length)), "n": len(traj)}
     res = {"entry": "constant_velocity", "label": "constant velocity (no model)", "eval": out}
     write_json(Path(results) / "constant_velocity.json", res)
