@@ -1,4 +1,4 @@
-"""The core is domain-free: none of its modules imports a domain; the package, once imported, has every
+"""The core and the planning package are domain-free: none of their modules imports a domain; the package, once imported, has every
 domain's models registered (the registry is passive)."""
 import ast
 
@@ -20,6 +20,13 @@ def test_no_core_module_imports_a_domain():
     core = sorted((REPO / "nff_vision" / "core").glob("*.py"))
     assert len(core) > 8
     bad = [(p.name, m) for p in core for m in imported_modules(p) if "domains" in m.split(".")]
+    assert not bad, bad
+
+
+def test_no_planning_module_imports_a_domain():
+    planning = sorted((REPO / "nff_vision" / "planning").glob("*.py"))
+    assert {p.name for p in planning} >= {"protocol.py", "rankers.py"}
+    bad = [(p.name, m) for p in planning for m in imported_modules(p) if "domains" in m.split(".")]
     assert not bad, bad
 
 

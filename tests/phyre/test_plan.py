@@ -160,28 +160,6 @@ def test_spread_order_passes_over_near_copies_of_earlier_picks():
         plan.PlanConfig(spread=float("nan"))
 
 
-def test_refined_orders_keep_tried_candidates_in_front_and_stop_at_a_solution():
-    from nff_vision.domains.phyre.plan import refined_orders
-
-    solved, calls = {3}, []
-
-    def attempt(c):
-        return None if c in solved else f"rollout of {c}"
-
-    def rescore(observed, r):  # the refined model believes in the candidates after the last failure
-        calls.append(list(observed))
-        last = int(observed[-1].split()[-1])
-        return -np.abs(np.arange(5) - last - 1.5), np.eye(5)
-
-    orders = list(refined_orders([0, 1, 2, 4, 3], attempt, rescore, refinements=5, spread=0.5))
-    # 0 fails -> refined on it, 1 and 2 rank first; 1 fails -> 2 and 3 first; 2 fails -> 3 and 4; 3 solves,
-    # so no fourth refinement
-    assert orders == [[0, 1, 2, 4, 3], [0, 1, 2, 3, 4], [0, 1, 2, 3, 4], [0, 1, 2, 3, 4]]
-    assert calls == [["rollout of 0"], ["rollout of 0", "rollout of 1"],
-                     ["rollout of 0", "rollout of 1", "rollout of 2"]]
-    assert list(refined_orders([3, 0], attempt, rescore, 3, 0.5)) == [[3, 0]]  # solved at once: no refinement
-
-
 def test_refining_on_an_observed_failure_lowers_the_error_on_it(small, worker):
     """The rollout a failed attempt shows is the simulator's (it replays the stored one exactly); a few
     fine-tuning steps on it lower the shipped NFF's 1-s error on that rollout, and leave the NFF as it was."""

@@ -18,7 +18,6 @@ import dataclasses
 import json
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from ...config import config_diff
 from ...core.checkpoint import same_model
 from ...io import write_json
 from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+from ...planning.rankers import best_first, refined_orders, spread_order  # noqa: F401 - plan.best_first etc.
 from .api import predict_states
 from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
 from .refine import RefineConfig, observed_shard, refine
@@ -147,11 +147,6 @@ def jittered(st: dict[str, np.ndarray], px: float, rng: np.random.Generator) -> 
     return {**st, "q": q}
 
 
-def best_first(score: np.ndarray) -> np.ndarray:
-    """Positions of ``score`` ``[V]`` from highest to lowest; ties keep cache order."""
-    return np.argsort(-np.asarray(score), kind="stable")
-
-
 GAP_CAP_PX = 50.0  # gaps beyond this count alike in ``outcome_summary``
 
 
@@ -161,36 +156,6 @@ def outcome_summary(gap: np.ndarray) -> np.ndarray:
     that differ by 1 lie 50 px apart in one frame or ~12 px apart in every one of 17."""
     g = np.nan_to_num(np.asarray(gap, np.float64), nan=GAP_CAP_PX, posinf=GAP_CAP_PX, neginf=-GAP_CAP_PX)
     return np.minimum(g, GAP_CAP_PX) / GAP_CAP_PX
-
-
-def spread_order(score: np.ndarray, summary: np.ndarray, radius: float,
-                 picks: int = MAX_TEST_ATTEMPTS, seen: np.ndarray | None = None) -> np.ndarray:
-    """Best first, but every candidate within ``radius`` (Euclidean, in ``summary`` ``[V, D]``) of an
-    earlier pick is passed over while another is left: the first ``picks`` positions go to the candidates
-    with the fewest earlier picks near them, best ``score`` ``[V]`` first among those; the rest follow
-    best-first. An attempt is only made after every earlier one failed, so this fixed order is what
-    skipping near-copies of failed attempts would submit (soft non-maximum suppression). ``seen`` ``[S, D]``:
-    summaries of attempts already made, which count as earlier picks."""
-    score = np.asarray(score, np.float64)
-    order = best_first(score)
-    if radius <= 0 or len(score) < 2:
-        return order
-    summary = np.asarray(summary, np.float64).reshape(len(score), -1)
-    near = np.zeros(len(score), np.int64)
-    for s in np.asarray(seen if seen is not None else [], np.float64).reshape(-1, summary.shape[1]):
-        near += ((summary - s) ** 2).sum(1) <= radius ** 2
-    rank = np.empty(len(score), np.int64)
-    rank[order] = np.arange(len(score))  # best-first position of each candidate
-    free = np.ones(len(score), bool)
-    chosen = []
-    for _ in range(min(picks, len(score))):
-        left = np.flatnonzero(free)
-        i = left[np.lexsort((rank[left], near[left]))[0]]  # fewest near picks, then best
-        chosen.append(i)
-        free[i] = False
-        near += ((summary - summary[i]) ** 2).sum(1) <= radius ** 2
-    rest = order[free[order]]
-    return np.concatenate([np.array(chosen, np.int64), rest])
 
 
 def random_order(seed: int, task_id: str, n: int) -> np.ndarray:
@@ -208,45 +173,6 @@ def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
             yield from roll.statuses.tolist()
 
     return attempts_in_order(statuses())
-
-
-# ``rescore(observed, r)``: the candidates' score ``[V]`` and outcome summary ``[V, D]`` (``outcome_summary``)
-# from a model refined on the ``observed`` rollouts (refinement ``r``, 0-based)
-Rescore = Callable[[list, int], tuple[np.ndarray, np.ndarray]]
-
-
-def later_order(score: np.ndarray, summary: np.ndarray, tried: Sequence[int], radius: float) -> list[int]:
-    """``tried`` in order, then the other candidates ``spread_order``-ed with ``tried`` as earlier picks."""
-    tried = list(tried)
-    rest = np.setdiff1d(np.arange(len(score)), tried)
-    seen = np.asarray(summary)[tried] if tried else None
-    return tried + rest[spread_order(np.asarray(score)[rest], np.asarray(summary)[rest], radius, seen=seen)].tolist()
-
-
-def refined_orders(first: Sequence[int], attempt: Callable[[int], object | None], rescore: Rescore,
-                   refinements: int, spread: float) -> Iterator[list[int]]:
-    """The submission order of a task's V candidates after 0, 1, ..., ``refinements`` refinements.
-
-    ``first`` is the unrefined order. ``attempt(c)`` submits candidate ``c`` to the real simulator and returns
-    its observed rollout if it failed, None if it solved. After each failure the candidates are re-scored by
-    ``rescore`` from a model refined on every failed rollout so far; the candidates tried stay in front, in the
-    order they were tried, so each order yielded is exactly what a planner refining at most that many times
-    submits. Stops early once an attempt solves (or the attempts run out): the last order yielded then
-    holds for every later refinement count too."""
-    order, tried, observed = list(first), [], []
-    yield order
-    for r in range(refinements):
-        if len(tried) == len(order):
-            return
-        c = next(x for x in order if x not in tried)
-        tried.append(c)
-        seen = attempt(c)
-        if seen is None or len(tried) >= MAX_TEST_ATTEMPTS:
-            return
-        observed.append(seen)
-        score, summary = rescore(observed, r)
-        order = later_order(score, summary, tried, spread)
-        yield order
 
 
 def submit_refining(worker, handle: int, scene, nff, classifier, task_id: str, p: dict, scorer: str,
