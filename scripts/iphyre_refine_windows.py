@@ -3,9 +3,9 @@
 
     .venv/bin/python scripts/iphyre_refine_windows.py
 """
-import copy, tempfile, time, torch
+import copy, time, torch
 from nff_vision.core.checkpoint import load_model
-from nff_vision.core.train import TrainConfig, fit
+from nff_vision.core.train import TrainConfig, fine_tune
 from nff_vision.domains.iphyre.api import dynamic_loss, metrics, rollout
 from nff_vision.domains.iphyre.data import stack, to_trajectories
 from nff_vision.domains.iphyre.simulate import play
@@ -23,6 +23,5 @@ for game, acts in [("hinder", [0.0, 0.0, 2.0])]:
         tc = TrainConfig(epochs=epochs, segment=seg, segment_stride=5, batch_size=150, lr=lr, lr_min=lr / 10,
                          weight_decay=1e-5, autocast_bf16=True, grad_clip=1.0, seed=0, checkpoint_every=epochs)
         t = time.time()
-        with tempfile.TemporaryDirectory() as tmp:
-            fit(tuned, traj, tc, tmp, resume=False, progress=False, loss_fn=dynamic_loss)
-        print(" ", seg, epochs, lr, "after", round(metrics(rollout(tuned.eval(), traj), traj)["rmse"], 4), f"{time.time()-t:.0f}s")
+        fine_tune(tuned, traj, tc, loss_fn=dynamic_loss)
+        print(" ", seg, epochs, lr, "after", round(metrics(rollout(tuned, traj), traj)["rmse"], 4), f"{time.time()-t:.0f}s")

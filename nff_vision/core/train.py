@@ -8,6 +8,7 @@ valid objects of every predicted frame.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import math
 import time
@@ -235,13 +236,14 @@ def write_curves(path: Path, history: dict[str, Any]) -> None:
         tmp.write_text("\n".join(rows) + "\n")
 
 
-def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path,
+def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | Path | None,
         val: Trajectories | None = None, resume: bool = True, meta: dict[str, Any] | None = None,
         progress: bool = True, until: int | None = None, until_step: int | None = None,
         loss_fn: LossFn = segment_loss) -> dict[str, Any]:
     """Trains ``model`` on segments of ``train``; writes ``out_dir/last.pt`` (resumable) and ``best.pt``.
 
-    Each epoch also rewrites ``out_dir/metrics.csv``, the training curves (``write_curves``).
+    Each epoch also rewrites ``out_dir/metrics.csv``, the training curves (``write_curves``). With
+    ``out_dir=None`` nothing is written (a fine-tune in memory, ``fine_tune``): the same steps, no resume state.
 
     ``loss_fn(model, batch, cfg)`` is the autoregressive rollout MSE of a dynamics model by default; a model
     trained on whole trajectories for another target (the PHYRE rollout classifier) passes its own.
@@ -257,8 +259,9 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     Returns the history: per-epoch train loss, validation loss where computed, wall time; after a
     mid-epoch stop also ``resume_at`` (epoch, step) and ``stopped_wall_s``.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
     device = model_device(model)
     warn_if_emulated_bf16(cfg, device)
     segs = segments(train, cfg.segment, cfg.segment_stride).to(device)
@@ -272,9 +275,9 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     sched = lr_schedule(opt, cfg, cfg.epochs * steps_per_epoch, lr_scale if cfg.rollback else None)
     history: dict[str, Any] = {"epoch": [], "loss": [], "val_loss": [], "wall_s": []}
     start_epoch, start_step, partial, best, wall0, init_sha = 0, 0, 0.0, math.inf, 0.0, None
-    last = out_dir / "last.pt"
+    last = out_dir / "last.pt" if out_dir is not None else None
     average = None
-    if resume and last.exists():
+    if resume and last is not None and last.exists():
         ck = read_checkpoint(last)
         saved = {**to_dict(TrainConfig()), **ck.get("train_config", {})}  # fields added since keep their defaults
         if saved != to_dict(cfg):
@@ -301,19 +304,26 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     extra = {"train_config": to_dict(cfg), "meta": meta}
 
     def checkpoint(epoch: int, step: int = 0, partial_loss: float = 0.0) -> None:
+        if out_dir is None:
+            return
         ema = {"ema_state_dict": average.avg} if average is not None else {}
         scale = {"lr_scale": lr_scale[0]} if cfg.rollback else {}
         save_checkpoint(last, model, optimizer=opt.state_dict(), scheduler=sched.state_dict(), epoch=epoch,
                         step=step, partial_loss=partial_loss, history=history, best_val=best,
                         wall_s=time.perf_counter() - t0, **ema, **scale, **extra)
 
+    kept: dict[str, Any] = {}  # the rollback state of a run that writes nothing
+
     def keep_for_rollback() -> None:
         ema = {"ema_state_dict": average.avg} if average is not None else {}
+        if out_dir is None:
+            kept.update(copy.deepcopy({"state_dict": model.state_dict(), "optimizer": opt.state_dict(), **ema}))
+            return
         save_checkpoint(out_dir / "rollback.pt", model, optimizer=opt.state_dict(), **ema, **extra)
 
     def roll_back() -> None:
         """The weights and optimiser state of the best epoch, the rest of the schedule at half the rate."""
-        ck = read_checkpoint(out_dir / "rollback.pt")
+        ck = read_checkpoint(out_dir / "rollback.pt") if out_dir is not None else copy.deepcopy(kept)
         model.load_state_dict(ck["state_dict"])
         opt.load_state_dict(ck["optimizer"])
         if average is not None:
@@ -375,7 +385,7 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         if (epoch + 1) % cfg.checkpoint_every == 0 or done or out_of_time:
             with averaged():
                 vl = evaluate_loss(model, val_segs, cfg, loss_fn) if val_segs is not None else history["loss"][-1]
-                if vl < best:
+                if vl < best and out_dir is not None:
                     save_checkpoint(out_dir / "best.pt", model, epoch=epoch + 1, val_loss=vl, **extra)
             history["val_loss"].append((epoch + 1, vl))
             if cfg.rollback and vl < best:
@@ -391,9 +401,9 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
             checkpoint(epoch + 1)
             if progress:
                 bar.write(f"epoch {epoch + 1}: loss {history['loss'][-1]:.4g}, val {vl:.4g}")
-        if rank == 0:
+        if rank == 0 and out_dir is not None:
             write_curves(out_dir / "metrics.csv", history)
-        if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0:
+        if cfg.snapshot_every and (epoch + 1) % cfg.snapshot_every == 0 and out_dir is not None:
             with averaged():
                 save_checkpoint(out_dir / "snapshots" / f"epoch_{epoch + 1:05d}.pt", model, epoch=epoch + 1, **extra)
         if out_of_time:
@@ -403,3 +413,12 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
     if average is not None:  # the trained model is the average (its own weights stay in last.pt)
         model.load_state_dict(average.avg)
     return history
+
+
+def fine_tune(model: nn.Module, train: Trajectories, cfg: TrainConfig, loss_fn: LossFn = segment_loss,
+              meta: dict[str, Any] | None = None) -> nn.Module:
+    """``model`` trained in place by ``fit`` on ``train`` from its current weights, writing nothing (no
+    output directory, no resume state), and returned in eval mode: the planners' refinement on observed
+    attempts. Pass a copy to keep the original."""
+    fit(model, train, cfg, None, resume=False, meta=meta, progress=False, loss_fn=loss_fn)
+    return model.eval()

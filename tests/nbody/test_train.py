@@ -295,7 +295,7 @@ def test_rollback_returns_a_diverged_run_to_its_best_epoch_at_half_the_rate_and_
         torch.manual_seed(0)
         model = create_model("nbody_nff", {**SMALL_MODEL, "hidden": 16})
         cfg = TrainConfig(epochs=5, batch_size=512, lr=1e-3, checkpoint_every=1, rollback=rollback, snapshot_every=1)
-        return model, fit(model, tr, cfg, tmp_path / out, val=val, progress=False, loss_fn=sabotaged, **kw)
+        return model, fit(model, tr, cfg, out and tmp_path / out, val=val, progress=False, loss_fn=sabotaged, **kw)
 
     _, plain = run("plain", 0.0)
     val_plain = dict(plain["val_loss"])
@@ -320,5 +320,12 @@ def test_rollback_returns_a_diverged_run_to_its_best_epoch_at_half_the_rate_and_
     resumed, _ = run("resumed", 3.0)
     for (k, a), b in zip(guarded.state_dict().items(), resumed.state_dict().values()):
         assert torch.allclose(a, b, atol=1e-6), k
+    # the same run writing nothing (a fine-tune in memory, core.train.fine_tune): the same rollback and weights
+    written = sorted(tmp_path.rglob("*"))
+    in_memory, hist_memory = run(None, 3.0)
+    assert sorted(tmp_path.rglob("*")) == written
+    assert hist_memory["rollbacks"] == hist["rollbacks"] and hist_memory["val_loss"] == hist["val_loss"]
+    for (k, a), b in zip(guarded.state_dict().items(), in_memory.state_dict().values()):
+        assert torch.equal(a, b), k
     with pytest.raises(ValueError, match="train.rollback"):
         TrainConfig(rollback=0.5)

@@ -16,7 +16,6 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +25,7 @@ from tqdm.auto import tqdm
 
 from ...config import config_diff, from_dict, to_dict
 from ...core.data import Trajectories
-from ...core.train import TrainConfig, fit
+from ...core.train import TrainConfig, fine_tune
 from ...io import write_json
 from ...runtime import model_device
 from . import games as G
@@ -138,9 +137,7 @@ def refine(model: torch.nn.Module, observed: list[Episode], cfg: PlanConfig, see
     tc = TrainConfig(epochs=cfg.refine_epochs, segment=segment, segment_stride=5, batch_size=150, lr=cfg.refine_lr,
                      lr_min=cfg.refine_lr / 10, weight_decay=1e-5, autocast_bf16=cfg.refine_bf16, grad_clip=1.0, seed=seed,
                      checkpoint_every=cfg.refine_epochs)
-    with tempfile.TemporaryDirectory() as tmp:
-        fit(tuned, traj, tc, tmp, resume=False, progress=False, loss_fn=dynamic_loss)
-    return tuned.eval()
+    return fine_tune(tuned, traj, tc, loss_fn=dynamic_loss)
 
 
 def draw_candidates(n_eliminable: int, k: int, rng: np.random.Generator) -> np.ndarray:

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from ...config import to_dict
-from ...core.train import TrainConfig, fit
+from ...core.train import TrainConfig, fine_tune
 from .dataset import Shard, shard_arrays
 from .states import states_from_shards
 
@@ -58,7 +57,5 @@ def refine(nff: torch.nn.Module, observed: list[Shard], cfg: RefineConfig, seed:
     tc = TrainConfig(epochs=cfg.steps, segment=cfg.segment, segment_stride=1, batch_size=max(1, n_seg),
                      lr=cfg.lr, lr_min=cfg.lr / 10, weight_decay=0.0, velocity_weight=1.0, grad_clip=cfg.grad_clip,
                      robust_scale=cfg.robust_scale, seed=seed, checkpoint_every=cfg.steps)
-    with tempfile.TemporaryDirectory() as tmp:
-        fit(tuned, traj, tc, tmp, resume=False, progress=False, meta={"refine": to_dict(cfg)})
-    return tuned.eval()
+    return fine_tune(tuned, traj, tc, meta={"refine": to_dict(cfg)})
 
