@@ -1,4 +1,5 @@
-"""``nff bench table``: baselines and ablations side by side, written into docs/RESULTS.md."""
+"""``nff nbody|iphyre bench`` (also ``nff bench table --task``): baselines and ablations side by side, written into
+docs/RESULTS.md."""
 from __future__ import annotations
 
 import argparse
@@ -10,11 +11,27 @@ import sys
 NAME, HELP = "bench", "baselines and ablations of the paper, side by side"
 
 
+TABLE_HELP = "train/evaluate every comparison model (resumable) and rewrite its tables"
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """``nff bench table --task nbody|iphyre`` (the spelling of the recorded commands; ``nff <domain> bench``
+    is the same verb)."""
     p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
-    t = v.add_parser("table", help="train/evaluate every comparison model (resumable) and rewrite its tables")
+    t = v.add_parser("table", help=TABLE_HELP)
     t.add_argument("--task", choices=["nbody", "iphyre"], required=True, help="which domain's comparison table")
+    add_table_options(t)
+
+
+def add_domain_verb(verbs: argparse._SubParsersAction, task: str) -> None:
+    """``nff <task> bench``: the domain's comparison table, as ``nff bench table --task <task>``."""
+    t = verbs.add_parser("bench", help=f"baselines and ablations beside the NFF: {TABLE_HELP}")
+    t.set_defaults(task=task)
+    add_table_options(t)
+
+
+def add_table_options(t: argparse.ArgumentParser) -> None:
     t.add_argument("--data", default=None, help="default: data/nbody, data/generated/iphyre")
     t.add_argument("--config", default=None, help="experiment whose training settings all share "
                    "(default: models/<task>/config.json)")

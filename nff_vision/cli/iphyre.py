@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 
+from .bench import add_domain_verb as add_bench_verb
 from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
                      device_option, integrator_option, report, run_train, shipped)
 
@@ -77,6 +78,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", default="out/iphyre_forces.png", help="picture to write (default out/iphyre_forces.png)")
     f.add_argument("--json", default=None, help="also write the force responses here")
     f.set_defaults(func=_forces)
+    add_bench_verb(v, "iphyre")
 
 
 def _generate(a: argparse.Namespace) -> None:
@@ -109,8 +111,7 @@ def _plan(a: argparse.Namespace) -> None:
     from ..io import write_json
 
     cfg = config_option(a, PlanConfig, "plan")
-    i, n = (int(x) for x in a.shard.split("/"))
-    res = run(a.ckpt, a.out, cfg, shard=(i, n), device=device_option(a))
+    res = run(a.ckpt, a.out, cfg, shard=a.shard, device=device_option(a))
     print(f"cumulative success over {res['games']} games x {res['trials']} trials")
     for variant in ("refined", "fixed", "random"):
         if variant in res:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .bench import add_domain_verb as add_bench_verb
 from .common import (add_device_option, add_integrator_option, add_train_parser, device_option, integrator_option,
                      report, run_train, shipped)
 
@@ -78,6 +79,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--central", type=float, default=5.0, help="mass of the central body (default 5.0)")
     f.add_argument("--test-mass", type=float, default=0.075, help="mass of the test body (default 0.075)")
     f.set_defaults(func=_field)
+    add_bench_verb(v, "nbody")
 
 
 def _generate(a: argparse.Namespace) -> None:

@@ -316,13 +316,9 @@ def _benchmark(args: argparse.Namespace) -> None:
 
 def _shard(spec: str) -> tuple[int, int]:
     """``--shard i/n`` as ``(i, n)``; a bad one fails by name (the CLI prints it as an error)."""
-    try:
-        i, n = (int(x) for x in spec.split("/"))
-    except ValueError:
-        raise ValueError(f"--shard {spec!r}: expected i/n, e.g. 0/2") from None
-    if not 0 <= i < n:
-        raise ValueError(f"--shard {spec!r}: need 0 <= i < n")
-    return i, n
+    from ..planning.records import parse_shard
+
+    return parse_shard(spec)
 
 
 def _write(path: str | None, res: dict) -> None:

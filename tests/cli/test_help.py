@@ -43,3 +43,13 @@ def test_a_named_command_gets_its_verbs_and_the_others_stay_listed():
     assert commands["phyre"]._subparsers is None  # listed by name only
     with pytest.raises(SystemExit):
         build_parser(["nbdy"]).parse_args(["nbdy"])  # a misspelt command is still refused by argparse
+
+
+def test_the_domain_bench_verb_is_the_bench_table_of_that_domain():
+    for task in ("nbody", "iphyre"):
+        ours = vars(build_parser().parse_args([task, "bench", "--minutes", "5", "--only", "nff"]))
+        recorded = vars(build_parser().parse_args(["bench", "table", "--task", task, "--minutes", "5", "--only", "nff"]))
+        assert ours["task"] == task
+        for k in ("domain", "verb"):
+            ours.pop(k), recorded.pop(k)
+        assert ours == recorded

@@ -34,7 +34,7 @@ def test_the_offline_count_submits_what_the_planner_submits_to_the_real_simulato
     per_task = devbench.per_task(bench, runs)
     solved = 0
     for s, (task, p) in enumerate(zip(bench.tasks, runs)):
-        record = json.loads(plan.task_file(root / "plan", task).read_text())
+        record = json.loads(plan.records(root / "plan").path(task).read_text())
         index, status = bench.task(s)
         np.testing.assert_array_equal(p["index"], index)
         offline = attempts_in_order(status[devbench.planned_order(p, "analytic", 1.0)])

@@ -27,6 +27,7 @@ from ...config import config_diff, from_dict, to_dict
 from ...core.data import Trajectories
 from ...core.train import TrainConfig, fine_tune
 from ...io import write_json
+from ...planning.records import RunRecords, parse_shard
 from ...runtime import model_device
 from . import games as G
 from .api import dynamic_loss
@@ -191,7 +192,7 @@ def cumulative(success: np.ndarray) -> list[float]:
 
 
 def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, progress: bool = True,
-        shard: tuple[int, int] = (0, 1), device: str = "cpu") -> dict[str, Any]:
+        shard: tuple[int, int] | str = (0, 1), device: str = "cpu") -> dict[str, Any]:
     """Plans every game of ``cfg`` (one record ``<out>/<game>.json`` each; finished games are skipped, and
     a record of the same config with fewer trials gets only the missing ones).
 
@@ -199,16 +200,14 @@ def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, pr
     Each record keeps the sha256 of ``ckpt`` (``ckpt_sha256``) and is only extended with that checkpoint.
     Rollouts and refinement run on ``device``.
     """
-    i, n = shard
-    if not 0 <= i < n:
-        raise ValueError(f"shard must be i/n with 0 <= i < n, got {i}/{n}")
+    i, n = parse_shard(shard)
     from ...core.checkpoint import fingerprint, load_model, same_model
 
     model = load_model(ckpt, device, step_size=cfg.step_size or None, domain="iphyre")  # step_size 0: the checkpoint's own step
     sha = fingerprint(ckpt)
-    out_dir = Path(out_dir)
+    rec = RunRecords(Path(out_dir), what="games")  # one <game>.json per game, each with its config: extended by later trials
     for game in tqdm(cfg.game_list()[i::n], desc="iphyre plan", disable=not progress):
-        path = out_dir / f"{game}.json"
+        path = rec.path(game)
         if not path.exists():
             write_json(path, {**plan_game(model, game, cfg), "ckpt_sha256": sha})
             continue
@@ -238,8 +237,8 @@ def summary(out_dir: str | os.PathLike, cfg: PlanConfig) -> dict[str, Any]:
     ``trials`` is what the records hold: one count, or a sorted list of counts while a directory is being
     extended (``trials_by_game`` then says which game has how many); ``ckpt_sha256`` the checkpoint that
     planned them (a list where records of several meet; "None" for records from before it was kept)."""
-    recs = [json.loads((Path(out_dir) / f"{g}.json").read_text()) for g in cfg.game_list()
-            if (Path(out_dir) / f"{g}.json").exists()]
+    rec = RunRecords(Path(out_dir))
+    recs = [json.loads(rec.path(g).read_text()) for g in cfg.game_list() if rec.path(g).exists()]
     held = {r["game"]: len(r["success_refined"]) for r in recs}
     counts = sorted(set(held.values()))
     shas = sorted({str(r.get("ckpt_sha256")) for r in recs})

@@ -32,8 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ...io import DataFileError, atomic_path, read_npz, write_json
+from ...io import DataFileError, atomic_path, read_npz
 from ...planning.protocol import Evaluator, attempts_in_order, is_solved
+from ...planning.records import RunRecords, parse_shard
 from . import plan
 from .goal import goal_reached
 
@@ -147,8 +148,16 @@ def load(path: str | Path) -> Bench:
     return Bench(str(d["setup"]), int(d["fold"]), int(d["candidates"]), tasks, offsets, index, status)
 
 
-def task_path(out: Path, task: str) -> Path:
-    return out / (task.replace(":", "-") + ".npz")
+def records(out: str | Path) -> RunRecords:
+    """A scoring run's directory: ``run.json`` and one ``<template>-<task>.npz`` of scores per task."""
+    return RunRecords(Path(out), "run.json", suffix=".npz", what="tasks")
+
+
+def same_run(old: dict, new: dict) -> None:
+    """``RunRecords.begin``'s check of a resumed scoring run: the same benchmark, models and settings."""
+    old.get("bench", {}).pop("tasks", None)  # written by runs before 2026-12-19; the task list is not a setting
+    if old != json.loads(json.dumps(new)):
+        raise ValueError("it holds a run of other models, settings or another benchmark; use another output directory")
 
 
 def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, int] = (0, 1),
@@ -167,18 +176,12 @@ def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, 
 
     if not jitter_px >= 0:  # NaN too
         raise ValueError(f"jitter_px={jitter_px}: need a standard deviation >= 0 px (0 = the planned states)")
-    out = Path(out_dir)
-    run = {"bench": {"setup": bench.setup, "fold": bench.fold, "candidates": bench.candidates}, **(meta or {})}
-    if (out / "run.json").exists():
-        old = json.loads((out / "run.json").read_text())
-        old.get("bench", {}).pop("tasks", None)  # written by runs before 2026-12-19; the task list is not a setting
-        if old != json.loads(json.dumps(run)):
-            raise ValueError(f"{out / 'run.json'} holds a run of other models, settings or another benchmark; "
-                             "use another output directory")
-    else:
-        write_json(out / "run.json", run)
-    i, n = shard
-    todo = [s for s in range(len(bench.tasks))[i::n] if not task_path(out, bench.tasks[s]).exists()]
+    rec = records(out_dir)
+    rec.begin({"bench": {"setup": bench.setup, "fold": bench.fold, "candidates": bench.candidates}, **(meta or {})},
+              same_run)
+    i, n = parse_shard(shard)
+    position = {t: s for s, t in enumerate(bench.tasks)}
+    todo = [position[t] for t in rec.pending(bench.tasks, shard)]
     cfg = plan.PlanConfig()
     with PhyreWorker() as w:
         cache = action_cache(w)[: bench.candidates]
@@ -192,7 +195,7 @@ def score(bench: Bench, nff, classifier, out_dir: str | Path, shard: tuple[int, 
             if not np.array_equal(p["index"], bench.task(s)[0]):
                 raise ValueError(f"task {task}: the valid candidates differ from the benchmark's; it was built with "
                                  "another phyre or action cache")
-            with atomic_path(task_path(out, task), suffix=".npz") as tmp:
+            with atomic_path(rec.path(task), suffix=".npz") as tmp:
                 np.savez_compressed(tmp, **p)
 
 
@@ -200,13 +203,9 @@ def read_run(bench: Bench, out_dir: str | Path | list) -> list[dict[str, np.ndar
     """Every task's scores of a finished run; a list of run directories is their ``ensemble``."""
     if isinstance(out_dir, (list, tuple)):
         return ensemble([read_run(bench, d) for d in out_dir])
-    out = Path(out_dir)
-    missing = [t for t in bench.tasks if not task_path(out, t).exists()]
-    if missing:
-        raise FileNotFoundError(f"{out}: {len(missing)} of {len(bench.tasks)} tasks are not scored yet "
-                                f"(e.g. {missing[:3]}); finish the run first")
-    return [read_npz(task_path(out, t), ("index", "gap", "finite", "score_analytic", "overlap_px"))
-            for t in bench.tasks]
+    rec = records(out_dir)
+    rec.require(bench.tasks)
+    return [read_npz(rec.path(t), ("index", "gap", "finite", "score_analytic", "overlap_px")) for t in bench.tasks]
 
 
 def ensemble(members: list[list[dict[str, np.ndarray]]]) -> list[dict[str, np.ndarray]]:

@@ -25,9 +25,9 @@ import torch
 
 from ...config import config_diff
 from ...core.checkpoint import same_model
-from ...io import write_json
 from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
 from ...planning.rankers import best_first, refined_orders, spread_order  # noqa: F401 - plan.best_first etc.
+from ...planning.records import RunRecords, parse_shard
 from .api import predict_states
 from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
 from .refine import RefineConfig, observed_shard, refine
@@ -229,8 +229,21 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
             "wall_s": {"place": t_place, "score": t_score, "total": time.perf_counter() - t0}}
 
 
-def task_file(out: Path, task_id: str) -> Path:
-    return out / "tasks" / (task_id.replace(":", "-") + ".json")
+def records(out: str | os.PathLike) -> RunRecords:
+    """The plan's run directory: ``plan.json`` and one ``tasks/<template>-<task>.json`` per planned task."""
+    return RunRecords(Path(out), "plan.json", items="tasks", what="tasks")
+
+
+def same_plan(old: dict, new: dict) -> None:
+    """``RunRecords.begin``'s check of a resumed plan: the same config (fields added since read as what those
+    plans were made with) and the same checkpoint in every role."""
+    if made_with(old["config"]) != new["config"]:
+        raise ValueError(f"it holds a plan with another config ({config_diff(made_with(old['config']), new['config'])}); "
+                         "resume it with that config or plan into a new --out directory")
+    for role in sorted(set(new["models"]) | set(old.get("models", {}))):
+        if role not in new["models"]:
+            raise ValueError(f"it was planned with a {role} checkpoint; resume it with one")
+        same_model(f"({role})", old.get("models", {}).get(role), new["models"][role])
 
 
 def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tuple[int, int] = (0, 1),
@@ -244,42 +257,15 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
     from .bridge import PhyreWorker
     from .dataset import action_cache
 
-    out = Path(out_dir)
-    i, n = shard
-    if not 0 <= i < n:
-        raise ValueError(f"shard {i}/{n}: need 0 <= i < n")
+    rec = records(out_dir)
+    i, n = parse_shard(shard)
     with PhyreWorker() as w:
         tasks = test_tasks(w.get_fold(cfg.setup, cfg.fold), cfg)
-        plan = {"config": dataclasses.asdict(cfg), "tasks": tasks, "models": models or {}}
-        if (out / "plan.json").exists():
-            old = json.loads((out / "plan.json").read_text())
-            # fields added since: what those plans were made with
-            old["config"] = made_with(old["config"])
-            if old["config"] != plan["config"]:
-                diff = config_diff(old["config"], plan["config"])
-                raise ValueError(f"{out} holds a plan with another config ({diff}); resume it with that config or "
-                                 "plan into a new --out directory")
-            for role in sorted(set(plan["models"]) | set(old.get("models", {}))):
-                if role not in plan["models"]:
-                    raise ValueError(f"{out / 'plan.json'} was planned with a {role} checkpoint; resume it with one")
-                same_model(f"{out / 'plan.json'} ({role})", old.get("models", {}).get(role), plan["models"][role])
-        else:
-            write_json(out / "plan.json", plan)
+        rec.begin({"config": dataclasses.asdict(cfg), "tasks": tasks, "models": models or {}}, same_plan)
         cache = action_cache(w)
-        todo = [t for t in tasks[i::n] if not task_file(out, t).exists()]
-        for task in tqdm(todo, desc=f"plan {i}/{n}", disable=not progress):
-            write_json(task_file(out, task), plan_task(w, nff, classifier, task, cache, cfg))
+        for task in tqdm(rec.pending(tasks, shard), desc=f"plan {i}/{n}", disable=not progress):
+            rec.write(task, plan_task(w, nff, classifier, task, cache, cfg))
     return tasks
-
-
-def read_record(path: Path) -> dict:
-    try:
-        rec = json.loads(path.read_text())
-        rec["attempts"]  # noqa: B018 - the field every record has
-    except (ValueError, KeyError, TypeError) as e:
-        raise ValueError(f"planning record {path} is corrupt ({type(e).__name__}: {e}); delete it and rerun "
-                         "`nff phyre plan` to redo that task") from None
-    return rec
 
 
 ATTEMPTS_NOTE = ("attempts_per_task is below 100 where tasks were solved: a solved task takes no more attempts "
@@ -289,19 +275,16 @@ ATTEMPTS_NOTE = ("attempts_per_task is below 100 where tasks were solved: a solv
 def merge(out_dir: str | os.PathLike, worker=None) -> dict:
     """AUCCESS per ranking from the task records of ``out_dir`` (all of the plan's tasks must be there);
     with a phyre ``worker``, also as ``phyre.Evaluator`` computes it, as a check."""
-    out = Path(out_dir)
-    plan = json.loads((out / "plan.json").read_text())
+    rec = records(out_dir)
+    plan = json.loads((rec.root / "plan.json").read_text())
     tasks = plan["tasks"]
-    missing = [t for t in tasks if not task_file(out, t).exists()]
-    if missing:
-        raise FileNotFoundError(f"{out}: {len(missing)} of {len(tasks)} tasks have no record yet "
-                                f"(e.g. {missing[:3]}); run the remaining shards first")
-    records = [read_record(task_file(out, t)) for t in tasks]
+    rec.require(tasks)
+    done = [rec.read(t, "attempts") for t in tasks]
     res: dict = {"tasks": len(tasks), "config": plan["config"], "models": plan.get("models", {})}
-    for name in records[0]["attempts"]:
+    for name in done[0]["attempts"]:
         ev = Evaluator(tasks)
         log_i, log_s = [], []
-        for k, r in enumerate(records):
+        for k, r in enumerate(done):
             for s in r["attempts"][name]:
                 ev.maybe_log_attempt(k, s)
                 log_i.append(k)
@@ -310,8 +293,8 @@ def merge(out_dir: str | os.PathLike, worker=None) -> dict:
                      "solved_at_1": 100 * ev.solved_within(1), "attempts_per_task": ev.attempts_per_task()}
         if worker is not None:
             res[name]["auccess_phyre"] = 100 * worker.evaluator_auccess(tasks, np.array(log_i), np.array(log_s))
-    res["valid_candidates_mean"] = float(np.mean([r["valid"] for r in records]))
-    res["nonfinite_rollouts"] = int(sum(r.get("nonfinite_rollouts", 0) for r in records))
-    res["score_s_per_task"] = float(np.mean([r["wall_s"]["score"] for r in records]))
-    res["wall_s_per_task"] = float(np.mean([r["wall_s"]["total"] for r in records]))
+    res["valid_candidates_mean"] = float(np.mean([r["valid"] for r in done]))
+    res["nonfinite_rollouts"] = int(sum(r.get("nonfinite_rollouts", 0) for r in done))
+    res["score_s_per_task"] = float(np.mean([r["wall_s"]["score"] for r in done]))
+    res["wall_s_per_task"] = float(np.mean([r["wall_s"]["total"] for r in done]))
     return res
