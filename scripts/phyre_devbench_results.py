@@ -39,6 +39,11 @@ def main() -> None:
                     help="a run's checkpoint (repeatable; checked against the run's record), to measure its "
                          "overlap depth beside the real simulator's on --test-data")
     ap.add_argument("--test-data", default=None, help="a dataset of real test rollouts for the overlap table")
+    ap.add_argument("--curve", action="append", default=[], metavar="NAME=CKPT",
+                    help="a scored run that is a snapshot of a longer training (repeatable): the table of AUCCESS "
+                         "against its epoch")
+    ap.add_argument("--steps-per-epoch", type=int, default=0,
+                    help="optimiser steps per epoch of the --curve runs' training (its progress bar's total / epochs)")
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help='"" = print only')
     a = ap.parse_args()
     runs = [(n, d.split("+") if "+" in d else d) for n, d in named_runs(a.run, "--run NAME=DIR")]
@@ -75,11 +80,34 @@ def main() -> None:
                   "runs, no decision had seen them):", "", devbench.format_report(sub)]
         if pairs:
             lines += ["", devbench.paired_table(sub, pairs)]
+    if a.curve:
+        lines += ["", *curve_table(res, named_runs(a.curve, "--curve NAME=CKPT"), a.steps_per_epoch)]
     if a.nff:
         lines += ["", *training_table(named_runs(a.nff, "--nff NAME=CKPT"))]
     if a.nff and a.test_data:
         lines += ["", *overlap_table(res, named_runs(a.nff, "--nff NAME=CKPT"), a.test_data)]
     publish(a.results, a.section, lines)
+
+
+def curve_table(res: dict, ckpts: list[tuple[str, str]], steps_per_epoch: int) -> list[str]:
+    """AUCCESS of snapshots of one training against the epoch (and optimiser steps) they were taken at, each
+    with its paired difference from the reference run (the first --run)."""
+    from nff_vision.core.checkpoint import fingerprint, read_checkpoint
+
+    ref = next(iter(res["runs"]))
+    rows = []
+    for name, ckpt in ckpts:
+        run = res["runs"][name]
+        if fingerprint(ckpt) != run["settings"]["nff"]:
+            raise SystemExit(f"--curve {name}={ckpt}: not the checkpoint run {name} was scored with")
+        epoch = read_checkpoint(ckpt)["epoch"]
+        steps = f"{epoch * steps_per_epoch:,}" if steps_per_epoch else "—"
+        diff = run.get("paired_vs_first")
+        rows.append(f"| {name} | {epoch} | {steps} | {run['auccess']:.2f} ± {run['auccess_se']:.2f} | "
+                    + (f"{diff['mean']:+.2f} ± {diff['se']:.2f}" if diff else "—") + " |")
+    return [f"AUCCESS against training (paired differences from {ref}):", "",
+            "| snapshot | epoch | optimiser steps | AUCCESS ± SE | paired vs " + ref + " ± SE |",
+            "| --- | --- | --- | --- | --- |", *rows]
 
 
 def training_table(ckpts: list[tuple[str, str]]) -> list[str]:
