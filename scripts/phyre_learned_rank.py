@@ -14,18 +14,15 @@ AUCCESS of the touching rule and of the learned scores, best-first and spread (`
 Not in the paper.
 """
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from phyre_rank_study import auccess, percentile  # noqa: E402
-
-from nff_vision.domains.phyre import plan  # noqa: E402
-from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority  # noqa: E402
-from nff_vision.planning.protocol import attempts_in_order, is_solved  # noqa: E402
+from nff_vision.domains.phyre import plan
+from nff_vision.domains.phyre.goal import TOLERANCE_PX, goal_priority
+from nff_vision.planning.protocol import attempts_in_order, auccess_of, is_solved
+from nff_vision.planning.rankers import percentile
 
 
 def load(dirs: list[str]) -> list[tuple[str, dict]]:
@@ -102,7 +99,7 @@ def score_orders(items: list, pred: list[np.ndarray]) -> dict[str, float]:
             order = (plan.spread_order(s, plan.outcome_summary(z["gap"]), 1.0) if "spread" in name
                      else plan.best_first(s))
             logs.append(attempts_in_order(z["status"][order].tolist()))
-        res[name] = auccess([t for t, _ in items], logs)[0]
+        res[name] = auccess_of([t for t, _ in items], logs)[0]
     return res
 
 

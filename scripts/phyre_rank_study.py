@@ -29,7 +29,8 @@ from nff_vision.domains.phyre import plan
 from nff_vision.domains.phyre.api import roc_auc
 from nff_vision.domains.phyre.goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_priority, goal_score
 from nff_vision.io import atomic_path, write_json
-from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+from nff_vision.planning.protocol import attempts_in_order, auccess_of, is_solved
+from nff_vision.planning.rankers import percentile
 
 
 def collect(args) -> None:
@@ -73,14 +74,6 @@ def collect(args) -> None:
                     np.savez_compressed(f, actions=acts, status=status, **p)
 
 
-def auccess(tasks: list[str], logs: list[list[int]]) -> tuple[float, float, float]:
-    ev = Evaluator(tasks)
-    for k, log in enumerate(logs):
-        for s in log:
-            ev.maybe_log_attempt(k, s)
-    return 100 * ev.get_auccess(), 100 * ev.solved_within(1), 100 * ev.solved_within(MAX_TEST_ATTEMPTS)
-
-
 # pairs of orders whose difference the report gives task by task: (new, reference)
 PAIRED = (("touching, tolerance 6 px, window 6, spread 1.0", "touching, tolerance 2.5 px, window 4, spread 1.0"),
           ("classifier, spread 1.0", "touching, spread 1.0"),
@@ -90,16 +83,9 @@ PAIRED = (("touching, tolerance 6 px, window 6, spread 1.0", "touching, toleranc
 def paired_difference(tasks: list[str], new: list[list[int]], ref: list[list[int]]) -> str:
     """AUCCESS of ``new`` minus ``ref`` with its standard error over tasks (AUCCESS is the mean of the
     tasks' own AUCCESS), and on how many tasks each is ahead."""
-    d = np.array([auccess([t], [a])[0] - auccess([t], [b])[0] for t, a, b in zip(tasks, new, ref)])
+    d = np.array([auccess_of([t], [a])[0] - auccess_of([t], [b])[0] for t, a, b in zip(tasks, new, ref)])
     se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
     return f"{d.mean():+.2f} ± {se:.2f} (ahead on {(d > 0).sum()} tasks, behind on {(d < 0).sum()})"
-
-
-def percentile(score: np.ndarray) -> np.ndarray:
-    """Each score's rank within its task in [0, 1] (1 = best); -inf stays lowest."""
-    r = np.empty(len(score))
-    r[plan.best_first(score)] = np.linspace(1, 0, len(score)) if len(score) > 1 else 1.0
-    return r
 
 
 def neighbour_mean(actions: np.ndarray, score: np.ndarray, k: int) -> np.ndarray:
@@ -200,7 +186,7 @@ def candidates_table(tasks: list[str], data: list[dict], total: int) -> None:
             for name in names:
                 logs[name].append(attempts_in_order(sub["status"][orders[name]].tolist()))
         at[k] = logs[PLANNED[0]]
-        print(f"{k} | " + " | ".join(f"{auccess(tasks, logs[name])[0]:.2f}" for name in names))
+        print(f"{k} | " + " | ".join(f"{auccess_of(tasks, logs[name])[0]:.2f}" for name in names))
     if total > 1000 and 1000 in at:
         print(f"{PLANNED[0]}, {total} minus 1000 candidates: {paired_difference(tasks, at[total], at[1000])}")
 
@@ -269,7 +255,7 @@ def report(args) -> None:
           f"candidate; solving share of valid candidates: mean {np.mean(frac):.4f}, median {np.median(frac):.4f}")
     res = {}
     for name, lg in logs.items():
-        res[name] = auccess(tasks, lg)
+        res[name] = auccess_of(tasks, lg)
         print(f"{name:45s} AUCCESS {res[name][0]:6.2f}  solved@1 {res[name][1]:5.1f}%  solved@100 {res[name][2]:5.1f}%")
     print("\npaired over tasks (± one standard error):")
     for a, b in PAIRED:

@@ -32,8 +32,8 @@ import numpy as np
 
 from nff_vision.domains.phyre import plan
 from nff_vision.io import write_json
-from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
-from phyre_rank_study import percentile  # the script beside this one (scripts/ is on sys.path)
+from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved, logged
+from nff_vision.planning.rankers import percentile
 
 
 def refine_config(args):
@@ -117,11 +117,7 @@ def report(args) -> None:
     print(f"{len(recs)} tasks; {len(walls)} refinements, {np.mean(walls) if walls else 0:.1f} s each "
           "(fine-tune and re-score)")
     def evaluator(rs: list[dict], k: int) -> Evaluator:  # the attempts of at most k refinements
-        ev = Evaluator([r["task"] for r in rs])
-        for j, r in enumerate(rs):
-            for s in r["attempts"][min(k, len(r["attempts"]) - 1)]:
-                ev.maybe_log_attempt(j, s)
-        return ev
+        return logged([r["task"] for r in rs], [r["attempts"][min(k, len(r["attempts"]) - 1)] for r in rs])
 
     for k in range(R + 1):
         ev = evaluator(recs, k)

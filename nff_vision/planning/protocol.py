@@ -78,3 +78,19 @@ class Evaluator:
             num += w * self.solved_within(k)
             den += w
         return num / den
+
+
+def logged(task_ids: Sequence[str], logs: Sequence[Sequence[int]]) -> Evaluator:
+    """An ``Evaluator`` of ``task_ids`` with each task's valid attempts ``logs[k]`` (statuses, in order) logged."""
+    ev = Evaluator(task_ids)
+    for k, log in enumerate(logs):
+        for s in log:
+            ev.maybe_log_attempt(k, s)
+    return ev
+
+
+def auccess_of(task_ids: Sequence[str], logs: Sequence[Sequence[int]]) -> tuple[float, float, float]:
+    """AUCCESS, the share solved at the first attempt and the share solved within ``MAX_TEST_ATTEMPTS``, all in
+    percent, of the attempt ``logs`` of ``task_ids`` (``logged``)."""
+    ev = logged(task_ids, logs)
+    return 100 * ev.get_auccess(), 100 * ev.solved_within(1), 100 * ev.solved_within(MAX_TEST_ATTEMPTS)

@@ -19,6 +19,13 @@ def best_first(score: np.ndarray) -> np.ndarray:
     return np.argsort(-np.asarray(score), kind="stable")
 
 
+def percentile(score: np.ndarray) -> np.ndarray:
+    """Each score's rank among ``score`` ``[V]`` in [0, 1] (1 = best, ties in candidate order); -inf lowest."""
+    r = np.empty(len(score))
+    r[best_first(score)] = np.linspace(1, 0, len(score)) if len(score) > 1 else 1.0
+    return r
+
+
 def spread_order(score: np.ndarray, summary: np.ndarray, radius: float,
                  picks: int = MAX_TEST_ATTEMPTS, seen: np.ndarray | None = None) -> np.ndarray:
     """Best first, but every candidate within ``radius`` (Euclidean, in ``summary`` ``[V, D]``) of an

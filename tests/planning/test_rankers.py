@@ -40,3 +40,10 @@ def test_refined_orders_keep_tried_candidates_in_front_and_stop_at_a_solution():
     assert calls == [["rollout of 0"], ["rollout of 0", "rollout of 1"],
                      ["rollout of 0", "rollout of 1", "rollout of 2"]]
     assert list(refined_orders([3, 0], attempt, rescore, 3, 0.5)) == [[3, 0]]  # solved at once: no refinement
+
+
+def test_percentile_ranks_within_the_task_best_one():
+    from nff_vision.planning.rankers import percentile
+
+    np.testing.assert_allclose(percentile(np.array([0.2, 0.9, -np.inf, 0.5])), [1 / 3, 1.0, 0.0, 2 / 3])
+    assert percentile(np.array([3.0])).tolist() == [1.0]

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ...io import DataFileError, atomic_path, read_npz
-from ...planning.protocol import Evaluator, attempts_in_order, is_solved
+from ...planning.protocol import attempts_in_order, is_solved, logged
 from ...planning.records import RunRecords, parse_shard
 from . import plan
 from .goal import goal_reached
@@ -240,10 +240,7 @@ def planned_order(p: dict[str, np.ndarray], scorer: str, spread: float) -> np.nd
 
 def task_auccess(status: np.ndarray, order: np.ndarray) -> float:
     """A task's own AUCCESS when its candidates are submitted in ``order`` (the mean over tasks is AUCCESS)."""
-    ev = Evaluator(["t"])
-    for s in attempts_in_order(status[order]):
-        ev.maybe_log_attempt(0, s)
-    return 100 * ev.get_auccess()
+    return 100 * logged(["t"], [attempts_in_order(status[order])]).get_auccess()
 
 
 def first_solving(status: np.ndarray, order: np.ndarray) -> int | None:

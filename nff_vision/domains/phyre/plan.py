@@ -25,7 +25,7 @@ import torch
 
 from ...config import config_diff
 from ...core.checkpoint import same_model
-from ...planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved
+from ...planning.protocol import MAX_TEST_ATTEMPTS, attempts_in_order, is_solved, logged
 from ...planning.rankers import best_first, refined_orders, spread_order  # noqa: F401 - plan.best_first etc.
 from ...planning.records import RunRecords, parse_shard
 from .api import predict_states
@@ -282,13 +282,10 @@ def merge(out_dir: str | os.PathLike, worker=None) -> dict:
     done = [rec.read(t, "attempts") for t in tasks]
     res: dict = {"tasks": len(tasks), "config": plan["config"], "models": plan.get("models", {})}
     for name in done[0]["attempts"]:
-        ev = Evaluator(tasks)
-        log_i, log_s = [], []
-        for k, r in enumerate(done):
-            for s in r["attempts"][name]:
-                ev.maybe_log_attempt(k, s)
-                log_i.append(k)
-                log_s.append(s)
+        logs = [r["attempts"][name] for r in done]
+        ev = logged(tasks, logs)
+        log_i = [k for k, log in enumerate(logs) for _ in log]
+        log_s = [s for log in logs for s in log]
         res[name] = {"auccess": 100 * ev.get_auccess(), "solved_at_100": 100 * ev.solved_within(MAX_TEST_ATTEMPTS),
                      "solved_at_1": 100 * ev.solved_within(1), "attempts_per_task": ev.attempts_per_task()}
         if worker is not None:
