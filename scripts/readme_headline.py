@@ -1,8 +1,8 @@
-"""Writes the headline table at the top of README.md (block ``headline``) from the script-written sections of
-docs/RESULTS.md: nothing in it is typed in. Each row names the section it comes from, the checkpoint and the
+"""Writes the headline table at the top of README.md and of docs/RESULTS.md (block ``headline`` in both) from
+the script-written sections of docs/RESULTS.md: nothing in it is typed in. Each row names the section it comes from, the checkpoint and the
 command that reproduces it; a section or row that is missing fails by name.
 
-    python scripts/readme_headline.py            # rewrite README.md's block
+    python scripts/readme_headline.py            # rewrite both blocks
     python scripts/readme_headline.py --print    # only print it
 """
 from __future__ import annotations
@@ -107,15 +107,16 @@ def render(table: list[list[str]]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help="the lab notebook to read")
-    ap.add_argument("--readme", default=str(ROOT / "README.md"), help="the file whose headline block is rewritten")
+    ap.add_argument("--readme", default=str(ROOT / "README.md"), help="the other file whose headline block is rewritten")
     ap.add_argument("--print", action="store_true", help="print the block instead of writing it")
     a = ap.parse_args()
     block = render(rows(Path(a.results)))
     if a.print:
         print(block)
     else:
-        replace_section(a.readme, "headline", block)
-        print(f"{a.readme}: headline block rewritten ({block.count(chr(10) + '| ') - 2} results)")
+        for doc in (a.readme, a.results):
+            replace_section(doc, "headline", block)
+            print(f"{doc}: headline block rewritten ({block.count(chr(10) + '| ') - 2} results)")
 
 
 if __name__ == "__main__":

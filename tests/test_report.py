@@ -87,5 +87,6 @@ def test_the_readme_headline_is_what_the_results_say():
 
     block = subprocess.run([sys.executable, str(REPO / "scripts/readme_headline.py"), "--print"], capture_output=True,
                            text=True, check=True).stdout
-    assert read_section(REPO / "README.md", "headline").strip() == block.strip()
+    for doc in ("README.md", "docs/RESULTS.md"):
+        assert read_section(REPO / doc, "headline").strip() == block.strip(), doc
     assert "| PHYRE: AUCCESS, cross-template fold 1" in block and "RPIN 36.58" in block
