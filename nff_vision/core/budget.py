@@ -12,6 +12,7 @@ import math
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
 
 import torch
 
@@ -109,3 +110,20 @@ def training_record(ckpt_meta: dict) -> dict:
     return {"model_config": ckpt_meta["model_config"], "epochs_run": hist["epoch"][-1] if hist["epoch"] else 0,
             "train_wall_s": ckpt_meta["meta"]["wall_s"],
             "parameters": sum(v.numel() for v in ckpt_meta["state_dict"].values())}
+
+
+def budgeted_run(run_dir: str | Path, model: torch.nn.Module, train: Trajectories, cfg: TrainConfig, minutes: float,
+                 fit_run: Callable[[TrainConfig], None], evaluate: Callable[[Path], dict],
+                 max_epochs: int | None = None, loss_fn: LossFn = segment_loss) -> dict:
+    """One entry of a comparison table under a fixed compute budget: ``model`` (freshly built, seeded by the
+    caller) gets the epochs ``minutes`` buy (``budget_config``); ``fit_run(cfg)`` trains it into
+    ``run_dir`` unless ``run_dir/model.pt`` exists (a killed run resumes there); ``evaluate(ckpt)`` measures
+    it. Returns what a results table states: the training record, the budget and the evaluation."""
+    cfg, epoch_s = budget_config(run_dir, model, train, cfg, minutes, max_epochs=max_epochs, loss_fn=loss_fn)
+    ckpt = Path(run_dir) / "model.pt"
+    if not ckpt.exists():
+        fit_run(cfg)
+    from .checkpoint import read_checkpoint
+
+    return {**training_record(read_checkpoint(ckpt)), "train_config": to_dict(cfg), "budget_minutes": minutes,
+            "timed_epoch_s": epoch_s, "threads": torch.get_num_threads(), "eval": evaluate(ckpt)}

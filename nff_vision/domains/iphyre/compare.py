@@ -18,8 +18,8 @@ from typing import Any
 
 import torch
 
-from ...config import from_dict, to_dict
-from ...core.budget import budget_config, stored_result, training_record
+from ...config import from_dict
+from ...core.budget import budgeted_run, stored_result, training_record
 from ...core.checkpoint import read_checkpoint
 from ...core.registry import create_model
 from ...io import read_json, write_json
@@ -80,15 +80,14 @@ def run_baseline(name: str, data_dir: str | Path, runs: str | Path, results: str
     train = load_trajectories(data_dir / "train.npz")
     torch.manual_seed(base.train.seed)
     model = create_model(model_name, model_cfg)
-    cfg, epoch_s = budget_config(run_dir, model, train, base.train, minutes, max_epochs=PAPER_EPOCHS,
-                                 loss_fn=api.dynamic_loss)
-    ckpt = run_dir / "model.pt"
-    if not ckpt.exists():
+
+    def fit_run(cfg):
         exp = api.ExperimentConfig(model=model_name, model_config=model_cfg, train=cfg)
         api.train(data_dir, run_dir, exp, progress=progress)
-    res = {"entry": name, "label": lab, "model": model_name, **training_record(read_checkpoint(ckpt)),
-           "train_config": to_dict(cfg), "budget_minutes": minutes, "timed_epoch_s": epoch_s,
-           "threads": torch.get_num_threads(), "eval": api.evaluate(ckpt, data_dir)}
+
+    res = {"entry": name, "label": lab, "model": model_name,
+           **budgeted_run(run_dir, model, train, base.train, minutes, fit_run, lambda ckpt: api.evaluate(ckpt, data_dir),
+                          max_epochs=PAPER_EPOCHS, loss_fn=api.dynamic_loss)}
     write_json(out_json, res)
     return res
 

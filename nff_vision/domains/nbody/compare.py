@@ -16,9 +16,7 @@ from typing import Any
 
 import torch
 
-from ...config import to_dict
-from ...core.budget import budget_config, stored_result, training_record
-from ...core.checkpoint import read_checkpoint
+from ...core.budget import budgeted_run, stored_result
 from ...core.integrate import IntegratorConfig
 from ...core.metrics import summarize, trajectory_metrics
 from ...core.registry import create_model
@@ -100,14 +98,14 @@ def train_and_evaluate(name: str, data_dir: Path, run_dir: Path, base: api.Exper
     entry = ENTRIES[name]
     torch.manual_seed(base.train.seed)
     model = create_model(entry.model, model_config(entry, base))
-    cfg, epoch_s = budget_config(run_dir, model, load_trajectories(data_dir / "train.npz"), base.train, minutes)
-    exp = api.ExperimentConfig(model=entry.model, model_config=model_config(entry, base), train=cfg)
-    ckpt = run_dir / "model.pt"
-    if not ckpt.exists():
+
+    def fit_run(cfg):
+        exp = api.ExperimentConfig(model=entry.model, model_config=model_config(entry, base), train=cfg)
         api.train(data_dir, run_dir, exp, progress=progress)
-    return {"entry": name, "label": entry.label, "model": entry.model, **training_record(read_checkpoint(ckpt)),
-            "train_config": to_dict(cfg), "budget_minutes": minutes, "timed_epoch_s": epoch_s,
-            "threads": torch.get_num_threads(), "eval": api.evaluate(ckpt, data_dir)}
+
+    return {"entry": name, "label": entry.label, "model": entry.model,
+            **budgeted_run(run_dir, model, load_trajectories(data_dir / "train.npz"), base.train, minutes, fit_run,
+                           lambda ckpt: api.evaluate(ckpt, data_dir))}
 
 
 def constant_velocity(data_dir: str | Path, results: str | Path, horizon: int = 50) -> dict[str, Any]:
