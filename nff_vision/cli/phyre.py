@@ -79,7 +79,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     tc.add_argument("--nff", default=None, help="the NFF checkpoint predicting them (with --rollouts nff|both)")
 
     c = v.add_parser("score", help="classifier and analytic scorer on real and NFF-predicted rollouts")
-    c.add_argument("--nff", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint (default models/phyre/nff.pt)")
+    c.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
+                   help="the NFF checkpoint (default models/phyre/nff.pt; --ckpt is the same flag)")
     c.add_argument("--classifier", default=shipped("models/phyre/classifier.pt"),
                    help="the classifier checkpoint (default models/phyre/classifier.pt)")
     c.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
@@ -89,7 +90,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.set_defaults(func=_score)
 
     pl = v.add_parser("plan", help="rank candidate actions with NFF rollouts; AUCCESS by the real simulator")
-    pl.add_argument("--nff", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint (default models/phyre/nff.pt)")
+    pl.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
+                    help="the NFF checkpoint (default models/phyre/nff.pt; --ckpt is the same flag)")
     pl.add_argument("--classifier", default=shipped("models/phyre/classifier.pt"), help="'none' = analytic scorer only")
     pl.add_argument("--out", default="runs/phyre_plan", help="one record per task here (resumable)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th task from the i-th")
@@ -106,7 +108,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "tasks 21-50 of each cross-template test template of fold 1)")
     d.add_argument("--build", action="store_true",
                    help="(re)build --bench: place and really simulate every candidate of its tasks")
-    d.add_argument("--nff", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint to score with")
+    d.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
+                   help="the NFF checkpoint to score with (--ckpt is the same flag)")
     d.add_argument("--set", nargs="*", default=[], metavar="SECTION.KEY=VALUE",
                    help="model.KEY=VALUE: test-time changes to the NFF's model config, e.g. "
                         "model.project_contacts=true; bench.KEY=VALUE: which tasks --build takes (BenchConfig: "
@@ -126,7 +129,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=_devbench)
 
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
-    e.add_argument("--ckpt", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint (default models/phyre/nff.pt)")
+    e.add_argument("--ckpt", "--nff", dest="ckpt", default=shipped("models/phyre/nff.pt"),
+                   help="the NFF checkpoint (default models/phyre/nff.pt; --nff is the same flag)")
     e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
     e.add_argument("--json", default=None, help="also write the results here")
     e.add_argument("--held-out", action="store_true",
@@ -136,7 +140,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_evaluate)
 
     r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
-    r.add_argument("--ckpt", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint (default models/phyre/nff.pt)")
+    r.add_argument("--ckpt", "--nff", dest="ckpt", default=shipped("models/phyre/nff.pt"),
+                   help="the NFF checkpoint (default models/phyre/nff.pt; --nff is the same flag)")
     r.add_argument("--task", required=True, help="task id, e.g. 00023:471")
     r.add_argument("--action", required=True, help="x,y,r in [0, 1]")
     r.add_argument("--out", required=True, help=".gif or .png")
@@ -144,7 +149,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("field", help="the force field on a red ball: real simulator vs learned (Fig. 3(a))")
-    f.add_argument("--ckpt", default=shipped("models/phyre/nff.pt"), help="the NFF checkpoint (default models/phyre/nff.pt)")
+    f.add_argument("--ckpt", "--nff", dest="ckpt", default=shipped("models/phyre/nff.pt"),
+                   help="the NFF checkpoint (default models/phyre/nff.pt; --nff is the same flag)")
     f.add_argument("--tasks", required=True, help="comma-separated task ids, e.g. 00000:001,00002:017")
     f.add_argument("--grid", type=int, default=64, help="balls per side of the grid (paper: 64)")
     f.add_argument("--radius", type=float, default=0.2, help="the ball's action radius in [0, 1]")

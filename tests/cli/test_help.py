@@ -53,3 +53,12 @@ def test_the_domain_bench_verb_is_the_bench_table_of_that_domain():
         for k in ("domain", "verb"):
             ours.pop(k), recorded.pop(k)
         assert ours == recorded
+
+
+def test_every_phyre_verb_of_one_nff_takes_it_as_nff_or_ckpt():
+    p = build_parser(["phyre"])
+    verbs = (("score", "nff", ["--data", "d"]), ("plan", "nff", []), ("devbench", "nff", []),
+             ("evaluate", "ckpt", ["--data", "d"]), ("field", "ckpt", ["--tasks", "00010:000", "--out", "f.png"]))
+    for verb, dest, more in verbs:
+        for flag in ("--nff", "--ckpt"):
+            assert getattr(p.parse_args(["phyre", verb, flag, "x.pt", *more]), dest) == "x.pt", (verb, flag)
