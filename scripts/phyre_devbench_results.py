@@ -97,6 +97,8 @@ def curve_table(res: dict, ckpts: list[tuple[str, str]], steps_per_epoch: int) -
     ref = next(iter(res["runs"]))
     rows = []
     for name, ckpt in ckpts:
+        if name not in res["runs"]:
+            raise SystemExit(f"--curve {name}={ckpt}: no --run named {name!r}; runs: {sorted(res['runs'])}")
         run = res["runs"][name]
         if fingerprint(ckpt) != run["settings"]["nff"]:
             raise SystemExit(f"--curve {name}={ckpt}: not the checkpoint run {name} was scored with")

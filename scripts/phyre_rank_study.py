@@ -31,6 +31,7 @@ from nff_vision.domains.phyre.goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW,
 from nff_vision.io import atomic_path, write_json
 from nff_vision.planning.protocol import attempts_in_order, auccess_of, is_solved
 from nff_vision.planning.rankers import percentile
+from nff_vision.planning.records import parse_shard
 
 
 def collect(args) -> None:
@@ -44,7 +45,7 @@ def collect(args) -> None:
                           tasks_per_template=args.skip_per_template + args.tasks_per_template)
     nff, clf = load_model(args.nff), load_model(args.classifier)
     out = Path(args.out)
-    i, n = (int(x) for x in args.shard.split("/"))
+    i, n = parse_shard(args.shard)
     meta = {"config": {**vars(cfg), "skip_per_template": args.skip_per_template},
             "models": {"nff": fingerprint(args.nff), "classifier": fingerprint(args.classifier)}}
     if (out / "study.json").exists():

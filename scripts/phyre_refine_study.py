@@ -34,6 +34,7 @@ from nff_vision.domains.phyre import plan
 from nff_vision.io import write_json
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS, Evaluator, attempts_in_order, is_solved, logged
 from nff_vision.planning.rankers import percentile
+from nff_vision.planning.records import parse_shard
 
 
 def refine_config(args):
@@ -98,7 +99,7 @@ def collect(args) -> None:
     if fingerprint(args.nff) != study["models"]["nff"]:
         raise SystemExit(f"{args.study} was made with another NFF than {args.nff}")
     nff = load_model(args.nff)
-    i, n = (int(x) for x in args.shard.split("/"))
+    i, n = parse_shard(args.shard)
     files = sorted(Path(args.study).glob("*.npz"))[i::n]
     with PhyreWorker() as w:
         cache = action_cache(w)

@@ -110,7 +110,10 @@ def main() -> None:
     ap.add_argument("--readme", default=str(ROOT / "README.md"), help="the other file whose headline block is rewritten")
     ap.add_argument("--print", action="store_true", help="print the block instead of writing it")
     a = ap.parse_args()
-    block = render(rows(Path(a.results)))
+    try:
+        block = render(rows(Path(a.results)))
+    except (ValueError, OSError) as e:
+        raise SystemExit(f"readme_headline: {e}") from None
     if a.print:
         print(block)
     else:

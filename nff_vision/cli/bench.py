@@ -9,8 +9,6 @@ import sys
 
 
 NAME, HELP = "bench", "baselines and ablations of the paper, side by side"
-
-
 TABLE_HELP = "train/evaluate every comparison model (resumable) and rewrite its tables"
 
 

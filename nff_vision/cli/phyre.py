@@ -5,6 +5,7 @@ import argparse
 import dataclasses
 import time
 
+from ..planning.records import parse_shard
 from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
                      device_option, integrator_option, run_train, shipped)
 
@@ -254,7 +255,7 @@ def _plan(args: argparse.Namespace) -> None:
     from ..domains.phyre.bridge import PhyreWorker
     from .common import report
 
-    i, n = _shard(args.shard)
+    i, n = parse_shard(args.shard)
     if not args.merge:
         cfg = config_option(args, plan.PlanConfig, "plan")
         device = device_option(args)
@@ -293,7 +294,7 @@ def _devbench(args: argparse.Namespace) -> None:
               f"{100 * (b.status > 0).mean():.1f} % solve")
     bench = devbench.load(path)
     if args.out:
-        i, n = _shard(args.shard)
+        i, n = parse_shard(args.shard)
         nff = devbench.with_overrides(load_model(args.nff, device_option(args), domain="phyre"), args.set)
         meta = {"nff": fingerprint(args.nff), "set": sorted(args.set)}
         if args.jitter_px:
@@ -314,17 +315,10 @@ def _benchmark(args: argparse.Namespace) -> None:
         args.device = device_option(args)
         cfg = benchmark.BenchmarkConfig(setup=args.setup, folds=benchmark.parse_folds(args.folds),
                                         **{k: getattr(args, k) for k in fields})
-        benchmark.run(args.out, cfg, shard=_shard(args.shard))
+        benchmark.run(args.out, cfg, shard=parse_shard(args.shard))
     res = benchmark.merge(args.out)
     print("\n".join(benchmark.table(res)))
     _write(args.json, res)
-
-
-def _shard(spec: str) -> tuple[int, int]:
-    """``--shard i/n`` as ``(i, n)``; a bad one fails by name (the CLI prints it as an error)."""
-    from ..planning.records import parse_shard
-
-    return parse_shard(spec)
 
 
 def _write(path: str | None, res: dict) -> None:

@@ -18,6 +18,7 @@ import torch
 
 from ..config import to_dict
 from ..io import read_json, write_json
+from .checkpoint import read_checkpoint
 from .data import Trajectories, segments
 from .parallel import average_gradients, is_main, launch, rank_world
 from .train import LossFn, TrainConfig, segment_loss
@@ -123,7 +124,5 @@ def budgeted_run(run_dir: str | Path, model: torch.nn.Module, train: Trajectorie
     ckpt = Path(run_dir) / "model.pt"
     if not ckpt.exists():
         fit_run(cfg)
-    from .checkpoint import read_checkpoint
-
     return {**training_record(read_checkpoint(ckpt)), "train_config": to_dict(cfg), "budget_minutes": minutes,
             "timed_epoch_s": epoch_s, "threads": torch.get_num_threads(), "eval": evaluate(ckpt)}
