@@ -168,7 +168,7 @@ def moving_bonds(ckpt: str, data: str) -> dict:
             if law is not None:
                 model.force.cfg.bond_third_law = law
             pred = rollout(model, sub)
-            fin = stayed(pred, sub.length)
+            fin = stayed(pred, sub)
             key = name if law is None else f"{name}[third_law={law}]"
             kept = sub.select(fin)
             res[key] = {"plays": len(fin), "kept": int(fin.sum()), **(metrics(pred[fin], kept) if fin.any() else {})}

@@ -95,13 +95,16 @@ def test_a_bond_between_two_moving_bodies_pulls_both_equally_and_oppositely():
 
 
 def test_a_rollout_counts_as_diverged_only_within_its_recorded_frames():
+    from nff_vision.core.data import Trajectories
     from nff_vision.domains.iphyre.api import FAR, stayed
 
     pred = torch.full((4, 5, 2, 3), 0.5)
+    plays = Trajectories(pred.clone(), torch.zeros_like(pred), torch.tensor([5, 5, 5, 3]),
+                         torch.ones(4, 2, dtype=torch.bool), 0.1)
     pred[1, 3, 0, 0] = 0.5 + FAR  # blown up at frame 3, inside its 5 recorded frames
     pred[2, 4, 1, 1] = float("nan")  # NaN anywhere
     pred[3, 4, 0, 1] = 0.5 + 2 * FAR  # blown up after its 3 recorded frames (a ball falling on): kept
-    assert stayed(pred, torch.tensor([5, 5, 5, 3])).tolist() == [True, False, False, True]
+    assert stayed(pred, plays).tolist() == [True, False, False, True]
 
 
 def test_the_outcome_of_a_rollout_is_read_as_the_planner_reads_it():

@@ -10,14 +10,11 @@ from typing import Any
 
 import torch
 
-from ...config import to_dict
-from ...core.checkpoint import save_checkpoint
+from ...core import runner
 from ...core.data import Trajectories
 from ...core.experiment import Experiment, read_experiment
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
-from ...core.registry import create_model
-from ...core.train import TrainConfig, fit, segment_loss
-from ...runtime import model_device
+from ...core.train import TrainConfig, segment_loss
 from .data import ANGLE_SCALE, load, load_trajectories, to_trajectories
 
 
@@ -51,51 +48,32 @@ def dynamic_loss(model: torch.nn.Module, batch: Trajectories, cfg: TrainConfig) 
     return segment_loss(model, dynamic_only(batch), cfg)
 
 
-def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,
-          train_traj: Trajectories | None = None, progress: bool = True, device: str = "cpu",
-          init: torch.nn.Module | None = None) -> Path:
-    """Trains on ``train.npz`` (validating on ``val.npz`` when present); returns ``out_dir/model.pt``.
-
-    ``train_traj`` replaces the training file (planning refines on observed plays); ``init`` starts from a
-    model's weights instead of a fresh one.
-    """
-    data_dir, out_dir = Path(data_dir), Path(out_dir)
-    torch.manual_seed(exp.train.seed)
-    model = create_model(exp.model, exp.model_config).to(device)
-    if init is not None:
-        model.load_state_dict(init.state_dict())
-    tr = train_traj if train_traj is not None else load_trajectories(data_dir / "train.npz")
-    val_path = data_dir / "val.npz"
-    val = load_trajectories(val_path) if train_traj is None and val_path.exists() else None
-    meta = {"data": str(data_dir), "experiment": to_dict(exp), "n_train": len(tr)}
-    hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta, loss_fn=dynamic_loss)
-    final = out_dir / "model.pt"
-    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist, **exp.checkpoint_fields(),
-                    meta={**meta, "wall_s": hist["wall_s"][-1] if hist["wall_s"] else 0.0})
-    return final
+def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig, progress: bool = True,
+          device: str = "cpu") -> Path:
+    """Trains on ``train.npz`` (validating on ``val.npz`` when present); returns ``out_dir/model.pt``."""
+    return runner.train(DOMAIN, data_dir, out_dir, exp, progress, device)
 
 
-@torch.no_grad()
-def rollout(model: torch.nn.Module, traj: Trajectories, frames: int | None = None, batch: int = 200) -> torch.Tensor:
+def rollout(model: torch.nn.Module, traj: Trajectories, frames: int | None = None) -> torch.Tensor:
     """``[S, T, N, 3]`` predicted ``q`` of every trajectory from its first frame (everything at rest), on the
     model's device, returned on the CPU."""
-    model.eval()
-    dev = model_device(model)
-    out = [model.simulate(traj.select(slice(i, i + batch)).to(dev), frames=frames)[0].cpu()
-           for i in range(0, len(traj), batch)]
-    return torch.cat(out)
+    return runner.rollout(model, traj, frames, DOMAIN.rollout_batch)[0]
 
 
 FAR = 10.0  # canvas widths: no object gets there within a play's recorded frames (a recording ends when
 # something leaves the canvas), so a predicted centre this far off the canvas is a rollout blown up
 
 
-def stayed(pred: torch.Tensor, length: torch.Tensor) -> torch.Tensor:
-    """``[S]`` True where a rollout ``pred`` ``[S, T, N, 3]`` is finite and, within each play's ``length``
-    ``[S]`` recorded frames, no centre is ``FAR`` canvas widths or more off the canvas's centre."""
-    frames = torch.arange(pred.shape[1], device=pred.device)[None, :] < length[:, None].to(pred.device)  # [S, T]
+def stayed(pred: torch.Tensor, traj: Trajectories) -> torch.Tensor:
+    """``[S]`` True where a rollout ``pred`` ``[S, T, N, 3]`` is finite and, within each play's recorded
+    frames (``traj.length``), no centre is ``FAR`` canvas widths or more off the canvas's centre."""
+    length = traj.length.to(pred.device)
+    frames = torch.arange(pred.shape[1], device=pred.device)[None, :] < length[:, None]  # [S, T]
     off = (pred[..., :2] - 0.5).abs().amax((-1, -2)).nan_to_num(0.0)  # [S, T]
-    return torch.isfinite(pred).flatten(1).all(1) & ~((off >= FAR) & frames).any(1)
+    return runner.finite_rollouts(pred, traj) & ~((off >= FAR) & frames).any(1)
+
+
+DOMAIN = runner.Domain("iphyre", load_trajectories, loss=dynamic_loss, stayed=stayed, rollout_batch=200)
 
 
 def predicted_success(pred: torch.Tensor, ball: torch.Tensor) -> torch.Tensor:
@@ -208,7 +186,7 @@ def evaluate(ckpt: str | os.PathLike | torch.nn.Module, data_dir: str | os.PathL
         still = traj.constant_velocity()  # plays start at rest: nothing moves
         official = official_metrics(pred, traj)  # every play: the official count leaves none out
         official_still = official_metrics(still, traj) if baseline else None
-        finite = stayed(pred, traj.length)
+        finite = DOMAIN.stayed(pred, traj)
         if not finite.any():
             raise FloatingPointError(f"{path}: every rollout of the model diverged (NaN, inf or {FAR} canvases off)")
         diverged = [f"{g}#{i}" for i, g in enumerate(arrays["game"]) if not finite[i]]

@@ -10,13 +10,12 @@ from typing import Any
 
 import torch
 
-from ...config import to_dict
-from ...core.checkpoint import load_model, save_checkpoint
+from ...core import runner
+from ...core.checkpoint import load_model
 from ...core.experiment import Experiment, read_experiment
 from ...core.integrate import IntegratorConfig
 from ...core.metrics import mean_sem, summarize, trajectory_metrics
-from ...core.registry import create_model
-from ...core.train import fit
+from ...core.runner import Domain, split_files
 from ...io import DataFileError
 from .data import load_trajectories
 
@@ -32,53 +31,14 @@ def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -
     return read_experiment(ExperimentConfig, path, overrides)
 
 
+DOMAIN = Domain("nbody", load_trajectories)  # NaN or inf is a diverged rollout; 64 trajectories at a time
+
+
 def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ExperimentConfig,
           progress: bool = True, device: str = "cpu") -> Path:
     """Trains on ``train.npz`` of ``data_dir`` (validating on ``val.npz`` when present), or on ``data_dir``
     itself when it is one file (no validation); returns the final checkpoint path."""
-    data_dir, out_dir = Path(data_dir), Path(out_dir)
-    torch.manual_seed(exp.train.seed)
-    model = create_model(exp.model, exp.model_config).to(device)
-    if data_dir.is_file():
-        tr, val = load_trajectories(data_dir), None
-    else:
-        tr = load_trajectories(data_dir / "train.npz")
-        val = load_trajectories(data_dir / "val.npz") if (data_dir / "val.npz").exists() else None
-    hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress,
-               meta={"data": str(data_dir), "experiment": to_dict(exp)})
-    final = out_dir / "model.pt"
-    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist, **exp.checkpoint_fields(),
-                    meta={"data": str(data_dir), "n_train": len(tr),
-                          "wall_s": hist.get("stopped_wall_s", hist["wall_s"][-1] if hist["wall_s"] else 0.0)})
-    return final
-
-
-def split_files(data: str | os.PathLike, splits: tuple[str, ...]) -> dict[str, Path]:
-    """The file of each split: ``<split>.npz`` of a dataset directory, every one of them present; or ``data``
-    itself when it is one ``.npz`` file, labelled by its own name. Anything else fails naming the path."""
-    path = Path(data)
-    if path.is_file():
-        return {path.stem: path}
-    names = [f"{s}.npz" for s in splits]
-    if not path.is_dir():
-        raise DataFileError(f"{path}: no such file or directory (--data takes a dataset directory with "
-                            f"{' and '.join(names)}, or one .npz file)")
-    missing = [n for n in names if not (path / n).is_file()]
-    if missing:
-        found = sorted(p.name for p in path.glob("*.npz"))
-        raise DataFileError(f"{path}: no {' or '.join(missing)} (it holds {found or 'no .npz file'}); "
-                            "pass one file as --data to use it under its own name")
-    return {s: path / f"{s}.npz" for s in splits}
-
-
-def _rollout(model: torch.nn.Module, traj, frames: int, batch: int = 64) -> tuple[torch.Tensor, float]:
-    """Predicted positions ``[S, T, N, 3]`` and the mean number of force evaluations per frame."""
-    qs, nfe = [], 0
-    with torch.no_grad():
-        for i in range(0, len(traj), batch):
-            qs.append(model.simulate(traj.select(slice(i, i + batch)), frames=frames)[0])
-            nfe += getattr(model, "last_nfe", 0)
-    return torch.cat(qs), nfe / max(1, -(-len(traj) // batch)) / max(1, frames - 1)
+    return runner.train(DOMAIN, data_dir, out_dir, exp, progress, device)
 
 
 def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int = 50,
@@ -110,11 +70,11 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, horizon: int 
             raise DataFileError(f"{path}: {traj.n_frames} frames, fewer than the {frames} of {name} "
                                 f"(--horizon {horizon}); pass a smaller --horizon")
         traj = traj.truncate(frames)
-        traj = (traj.select(slice(0, n)) if n else traj).to(device)
+        traj = traj.select(slice(0, n)) if n else traj
         t0 = time.perf_counter()
-        pred, nfe = _rollout(model, traj, traj.n_frames)
+        pred, nfe = runner.rollout(model, traj, traj.n_frames, DOMAIN.rollout_batch)
         wall = time.perf_counter() - t0
-        finite = torch.isfinite(pred).flatten(1).all(1)  # [S]
+        finite = DOMAIN.stayed(pred, traj)  # [S]
         if not finite.any():
             raise FloatingPointError(f"{path}: every rollout of {ckpt} contains NaN or inf")
         diverged = int((~finite).sum())

@@ -11,6 +11,7 @@ import torch
 
 from ...config import to_dict
 from ...core.checkpoint import load_model, read_checkpoint, save_checkpoint
+from ...core.runner import save_final, train_wall_s
 from ...core.data import Trajectories
 from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
@@ -81,11 +82,8 @@ def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, va
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta)
     if (Path(out_dir) / "best.pt").exists():
         return save_best(out_dir, hist, {"n_train": len(tr)})  # the mask bank is data, not model: not saved
-    final = Path(out_dir) / "model.pt"  # stopped for time before any epoch was validated: the weights as they are
-    model.force.bank = None
-    save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist, **exp.checkpoint_fields(),
-                    meta={**meta, "n_train": len(tr), "wall_s": train_wall_s(hist)})
-    return final
+    model.force.bank = None  # stopped for time before any epoch was validated: the weights as they are
+    return save_final(out_dir, model, exp, hist, {**meta, "n_train": len(tr)})
 
 
 @torch.no_grad()
@@ -336,11 +334,6 @@ def with_predictions(nff, traj: Trajectories, bank: BankBuilder, keep_true: bool
     cat = lambda a, b: torch.cat([a, b])  # noqa: E731
     return Trajectories(cat(traj.q, pred.q), cat(traj.qd, pred.qd), cat(traj.length, pred.length),
                         cat(traj.valid, pred.valid), traj.dt, {k: cat(v, pred.ctx[k]) for k, v in traj.ctx.items()})
-
-
-def train_wall_s(hist: dict) -> float:
-    """Training wall time of ``fit``'s history, also when it stopped inside its first epoch."""
-    return hist["stopped_wall_s"] if "stopped_wall_s" in hist else hist["wall_s"][-1]
 
 
 def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) -> Path:
