@@ -107,7 +107,8 @@ def epochs_run(ck: dict) -> int:
 
 
 def ablation_command(script: str, runs: list[str], *extra: str) -> str:
-    """How an ablation script was called: ``python scripts/<script> --run "NAME=CKPT" ... <extra>``."""
+    """How an ablation script was called: ``python scripts/<script> --run "NAME=CKPT" ... <extra>`` (``script``
+    relative to scripts/, e.g. ``results/nbody_ablation.py``)."""
     return " ".join([f"python scripts/{script}", *(f'--run "{r}"' for r in runs), *(e for e in extra if e)])
 
 

@@ -31,8 +31,8 @@ def test_ablation_command_quotes_each_run_and_skips_empty_extras():
         named_runs(["models/nbody/nff.pt"])
     with pytest.raises(SystemExit, match="--also takes CLASSIFIER=PLAN"):
         named_runs(["clf.pt="], "--also CLASSIFIER=PLAN")
-    assert ablation_command("nbody_ablation.py", runs, "", "--section nbody-5000") == (
-        'python scripts/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "long run=runs/x/model.pt" '
+    assert ablation_command("results/nbody_ablation.py", runs, "", "--section nbody-5000") == (
+        'python scripts/results/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "long run=runs/x/model.pt" '
         "--section nbody-5000")
 
 
@@ -85,7 +85,7 @@ def test_the_readme_headline_is_what_the_results_say():
     from nff_vision.report import read_section
     from tests.paths import REPO
 
-    block = subprocess.run([sys.executable, str(REPO / "scripts/readme_headline.py"), "--print"], capture_output=True,
+    block = subprocess.run([sys.executable, str(REPO / "scripts/results/readme_headline.py"), "--print"], capture_output=True,
                            text=True, check=True).stdout
     for doc in ("README.md", "docs/RESULTS.md"):
         assert read_section(REPO / doc, "headline").strip() == block.strip(), doc

@@ -3,7 +3,7 @@ group of torch's own launcher (``torchrun --nnodes N --nproc-per-node P -m nff_v
 ``from_environment``), gradients averaged as DistributedDataParallel averages them (one all-reduce per step).
 
 Whether it beats one process using every thread depends on the model and batch (small matmuls scale badly
-over threads); ``scripts/bench_nbody.py`` and ``scripts/bench_iphyre.py`` measure both in one run.
+over threads); ``scripts/bench/bench_nbody.py`` and ``scripts/bench/bench_iphyre.py`` measure both in one run.
 ``fit`` needs no other change of code: it asks ``rank_world()`` and, in a group,
 gives every rank its share of each batch, averages the gradients, and lets only rank 0 write files
 (``save_checkpoint`` is a no-op elsewhere). Every rank holds the same weights and optimiser state throughout.

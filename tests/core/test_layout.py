@@ -32,3 +32,12 @@ def test_no_planning_module_imports_a_domain():
 
 def test_importing_the_library_registers_every_domains_models():
     assert {"nbody_nff", "iphyre_nff", "phyre_nff", "phyre_classifier", "interaction_network"} <= set(list_models())
+
+
+def test_scripts_are_grouped_and_none_imports_another_or_patches_sys_path():
+    scripts = sorted((REPO / "scripts").rglob("*.py"))
+    assert {p.parent.name for p in scripts} >= {"bench", "results", "studies"}
+    stems = {p.stem for p in scripts}
+    bad = [(p.name, m) for p in scripts for m in imported_modules(p) if m.lstrip(".").split(".")[0] in stems]
+    bad += [(p.name, "sys.path") for p in scripts if "sys.path" in p.read_text()]
+    assert not bad, bad

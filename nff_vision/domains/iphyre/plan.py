@@ -52,7 +52,7 @@ class PlanConfig:
     refine_lr: float = 1e-4
     # frames per refinement window; 6 = the training setting, used by the recorded planning runs. Measured on
     # the shipped model and one hinder play: 40 epochs at 1e-3 on 6-frame windows left its 15 s rollout worse
-    # (RMSE 0.114 -> 0.156), on 31-frame windows cut it to 0.005 (scripts/iphyre_refine_windows.py, 2026-12-13);
+    # (RMSE 0.114 -> 0.156), on 31-frame windows cut it to 0.005 (scripts/studies/iphyre_refine_windows.py, 2026-12-13);
     # on the tests' weaker model 31-frame windows made it worse.
     refine_segment: int = 6
     refine_bf16: bool = True  # bf16 matmuls while refining (the recorded runs); false on CPUs without native bf16

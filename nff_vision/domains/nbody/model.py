@@ -174,7 +174,7 @@ def central_pairs(ctx: dict[str, torch.Tensor]) -> torch.Tensor:
 class MixedForce(nn.Module):
     """Two pairwise force laws on complementary pairs: ``first`` where ``select(ctx)`` ``[B, N, N]`` holds,
     ``second`` on every other pair of real bodies. E.g. a learned central pull with Newton's law between the
-    orbiting bodies, to see which pairs a model's error comes from (``scripts/nbody_plan_floor.py``).
+    orbiting bodies, to see which pairs a model's error comes from (``scripts/studies/nbody_plan_floor.py``).
 
     Only ``first`` may precompute per rollout (``prepare``); ``second`` must need no preparation.
     """

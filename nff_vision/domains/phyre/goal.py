@@ -1,7 +1,7 @@
 """The analytic scorer: PHYRE's goal relation read from (predicted) object masks, with no learning.
 
 Every ball-tier task has one goal: the green object must touch the blue or purple one (phyre's
-``TOUCHING`` relation; ``scripts/phyre_goal_rule.py`` checks this for all 2,500 ball-tier tasks), and a
+``TOUCHING`` relation; ``scripts/studies/phyre_goal_rule.py`` checks this for all 2,500 ball-tier tasks), and a
 rollout is solved when they keep touching for 3 s. Given rigid motions of the frame-0 masks, the gap between the two moved masks is
 the smallest signed distance from one mask's outline pixels to the other's surface (each mask's signed
 distance field moves with it), taken both ways. A candidate's score is the negated worst gap over its
@@ -11,7 +11,7 @@ touching in all frames of some window, and otherwise says how close they came.
 Planning ranks by ``goal_priority``, not by that margin: beyond touching, a deeper overlap of two predicted
 masks says nothing about success (in a prediction it mostly means one mask sinking into the other), so
 every candidate that reaches the goal ranks alike by depth and is ordered by how many frames the objects
-touch; the others follow, by how close they come. ``scripts/phyre_rank_study.py`` measures both orders.
+touch; the others follow, by how close they come. ``scripts/studies/phyre_rank_study.py`` measures both orders.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from .states import CANVAS, SCENE, MaskBank
 
 GREEN, BLUE, PURPLE = 2, 3, 4
 # Chosen on real rollouts of the training tasks (one shard in seven of cross fold 1, 1,740 rollouts) by
-# scripts/phyre_goal_rule.py: with these, the rule reproduces phyre's solved label on 99.4 % of them.
+# scripts/studies/phyre_goal_rule.py: with these, the rule reproduces phyre's solved label on 99.4 % of them.
 TOLERANCE_PX = 2.5  # touching: gap at most this (mask pixels are 1 px; the SDF grid has 4-px cells)
 WINDOW = 4  # frames 1 s apart: touching in 4 consecutive frames spans the 3 s phyre asks for
 

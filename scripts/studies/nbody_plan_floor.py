@@ -1,6 +1,6 @@
 """Where the N-body backward-planning error comes from: which pairs, which integrator, which scenarios.
 
-    python scripts/nbody_plan_floor.py --ckpt models/nbody/nff.pt [--data data/nbody] [--results docs/RESULTS.md]
+    python scripts/studies/nbody_plan_floor.py --ckpt models/nbody/nff.pt [--data data/nbody] [--results docs/RESULTS.md]
 
 Recovers every scenario's initial state from its true state after 50 steps, as ``nff nbody plan`` does,
 with force laws that mix the checkpoint's learned pairs with Newton's exact law (``MixedForce``):
@@ -178,7 +178,7 @@ def main() -> None:
         raise SystemExit(f"{a.json} measured {done.get('ckpt')}, not {a.ckpt}: drop --reuse")
     res = measure(a.ckpt, a.data, a.near, done, a.json)
     write_json(a.json, res)
-    cmd = f"python scripts/nbody_plan_floor.py --ckpt {a.ckpt}" + (f" --near {a.near:g}" if a.near != 0.4 else "") + (
+    cmd = f"python scripts/studies/nbody_plan_floor.py --ckpt {a.ckpt}" + (f" --near {a.near:g}" if a.near != 0.4 else "") + (
         f" --json {a.json} --section {a.section}" if a.section != "nbody-floor" else "")
     publish(a.results, a.section, render(res, cmd, a.near))
 

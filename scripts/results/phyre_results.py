@@ -1,6 +1,6 @@
 """Regenerates the PHYRE prediction section of docs/RESULTS.md from a checkpoint: nothing is typed in by hand.
 
-    .venv/bin/python scripts/phyre_results.py --ckpt models/phyre/nff.pt \
+    .venv/bin/python scripts/results/phyre_results.py --ckpt models/phyre/nff.pt \
         --data data/generated/phyre/ball_cross_template_fold1 \
         --test-data data/generated/phyre/ball_cross_template_fold1_test --card models/phyre/README.md
 
@@ -28,7 +28,7 @@ from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cached_json, epochs_run, machine, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # the two held-out sets per setup of the training data: its held-out tasks, and --test-data
 EVAL_SETS = {"ball_cross_template": ("within-template (held-out tasks)", "cross-template (unseen templates)"),
              "ball_within_template": ("within-template (held-out training tasks)", "within-template (test tasks)")}
@@ -168,7 +168,7 @@ def main() -> None:
     figures = {"field": str(figs / f"{prefix}_field.png"), "gif": str(figs / f"{prefix}_rollout.gif")}
     field.plot_fields(figures["field"], panels, a.grid)
     viz.save_frames(viz.side_by_side(to_rgb(true_frames), to_rgb(pred_frames)), figures["gif"])
-    cmd = (f"python scripts/phyre_results.py --ckpt {a.ckpt} --data {a.data} --test-data {a.test_data}"
+    cmd = (f"python scripts/results/phyre_results.py --ckpt {a.ckpt} --data {a.data} --test-data {a.test_data}"
            + ("" if a.section == "phyre" else f" --section {a.section} --rollout {a.rollout}"))
     rss = peak_rss_gib(a.train_log)
     block = render(Path(a.ckpt), res, fields, cmd, rss, figures)

@@ -1,6 +1,6 @@
 """Which epoch of an I-PHYRE training run rolls out best: every snapshot evaluated on whole plays.
 
-    python scripts/iphyre_snapshots.py --run runs/X [--run runs/Y ...] [--splits val within cross]
+    python scripts/studies/iphyre_snapshots.py --run runs/X [--run runs/Y ...] [--splits val within cross]
 
 A run trained with ``train.snapshot_every=K`` keeps its weights every K epochs in ``<run>/snapshots/``. The
 validation loss (``best.pt``) scores 6-frame segments started from true states; planning and Table 1 roll a

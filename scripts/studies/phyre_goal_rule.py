@@ -1,6 +1,6 @@
 """Checks the analytic scorer's premises and chooses its constants (goal.WINDOW, goal.TOLERANCE_PX).
 
-    .venv/bin/python scripts/phyre_goal_rule.py --data data/generated/phyre/ball_cross_template_fold1
+    .venv/bin/python scripts/studies/phyre_goal_rule.py --data data/generated/phyre/ball_cross_template_fold1
 
 1. Every ball-tier task (all 25 templates, train + dev + test of cross fold 1 = 2,500 tasks) has one goal
    relation, TOUCHING, and exactly one green and one blue-or-purple object.

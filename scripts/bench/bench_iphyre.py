@@ -6,7 +6,7 @@ contact afterwards; here: a contact margin wider than the canvas), the same step
 (bf16 autocast on or off: emulated bf16 is many times slower on CPUs without it), and planning rollouts per
 second.
 
-    .venv/bin/python scripts/bench_iphyre.py [--data data/generated/iphyre] [--json out/bench_iphyre.json]
+    .venv/bin/python scripts/bench/bench_iphyre.py [--data data/generated/iphyre] [--json out/bench_iphyre.json]
 
 Extrapolates the paper's 3000 epochs (100 plays, every frame transition once per epoch) from the measured
 rate. Ratios compare runs made here, now.

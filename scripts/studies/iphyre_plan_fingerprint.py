@@ -4,7 +4,7 @@ A record gets the checkpoint's sha256 only when the checkpoint replays it: for t
 round-1 sequence the checkpoint would execute (``plan.first_pick``) must equal the recorded one. A record
 that does not replay is left as it is and named, and the script exits non-zero.
 
-    python scripts/iphyre_plan_fingerprint.py --ckpt models/iphyre/nff.pt --plan runs/iphyre_plan_t20
+    python scripts/studies/iphyre_plan_fingerprint.py --ckpt models/iphyre/nff.pt --plan runs/iphyre_plan_t20
 """
 from __future__ import annotations
 

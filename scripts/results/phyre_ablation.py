@@ -3,7 +3,7 @@ time, within-template (the held-out tasks that every run's training held out) an
 templates), with each run's integrator, friction law, epochs and training wall time. Written between
 ``<!-- phyre-ablation:begin -->`` and ``<!-- phyre-ablation:end -->`` of docs/RESULTS.md.
 
-    python scripts/phyre_ablation.py --run "shipped=models/phyre/nff.pt" --run "verlet=runs/x/model.pt" \
+    python scripts/results/phyre_ablation.py --run "shipped=models/phyre/nff.pt" --run "verlet=runs/x/model.pt" \
         --data data/generated/phyre/fold1_a10 --test-data data/generated/phyre/fold1_test_a10
 
 Every row is evaluated here, now, by ``nff_vision.domains.phyre.api.evaluate``.
@@ -78,7 +78,7 @@ def main() -> None:
         write_json(args.out, res)
     first = res[runs[0][0]]
     base = {k: " / ".join(f"{first[k]['center_err_static_median'][t]:.0f}" for t in FRAMES) for k in first}
-    cmd = ablation_command("phyre_ablation.py", args.run, f"--data {args.data} --test-data {args.test_data}")
+    cmd = ablation_command("results/phyre_ablation.py", args.run, f"--data {args.data} --test-data {args.test_data}")
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in this "
              f"run from the initial scenes only: within-template = the {first['within']['rollouts']} rollouts of the "
              f"{len(within)} tasks that every run's training held out; cross-template = the "

@@ -5,7 +5,7 @@ for the same actions. ``--integrators`` also times the NFF rollout under test-ti
 checkpoint's, with how far their predicted centres move from the checkpoint integrator's (accuracy against
 the real simulator: ``nff phyre evaluate --integrator``).
 
-    .venv/bin/python scripts/bench_phyre_model.py --data data/generated/phyre/ball_cross_template_fold1
+    .venv/bin/python scripts/bench/bench_phyre_model.py --data data/generated/phyre/ball_cross_template_fold1
 """
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ Generates the same small dataset (default: 4 tasks of each of templates 00000 an
 two scratch directories, first with one worker, then with two, and prints trajectories/s and the ratio.
 The action cache is built (or read) before timing. The two results must be byte-identical.
 
-    .venv/bin/python scripts/bench_phyre_generate.py
+    .venv/bin/python scripts/bench/bench_phyre_generate.py
 """
 from __future__ import annotations
 

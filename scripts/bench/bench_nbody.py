@@ -2,7 +2,7 @@
 data-parallel processes of one thread each), rollout trajectories/s, and the ratio of our vectorised force
 field to a straightforward per-pair loop over the same weights.
 
-    .venv/bin/python scripts/bench_nbody.py [--data data/nbody] [--json out/bench_nbody.json]
+    .venv/bin/python scripts/bench/bench_nbody.py [--data data/nbody] [--json out/bench_nbody.json]
 
 Every number is printed with the setting that produced it; ratios compare runs made here, now.
 """

@@ -5,7 +5,7 @@ baseline), probes its force responses (Fig. A1), and reads the planning records 
 Keeps the JSON under out/results/iphyre/ and rewrites the text between ``<!-- iphyre:begin -->`` and
 ``<!-- iphyre:end -->`` of docs/RESULTS.md, and models/iphyre/README.md.
 
-    python scripts/iphyre_results.py --ckpt models/iphyre/nff.pt --plan runs/iphyre_plan \
+    python scripts/results/iphyre_results.py --ckpt models/iphyre/nff.pt --plan runs/iphyre_plan \
         --train-log runs/iphyre_train.log --plan-log runs/iphyre_plan.log \
         --train-cmd "nff iphyre train --config models/iphyre/config.json --out runs/iphyre" --train-where "one thread"
 """
@@ -85,7 +85,7 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") 
     wall = meta.get("wall_s", hist["wall_s"][-1]) / 60
     epochs = hist["epoch"][-1] if hist["epoch"] else 0
     today = datetime.date.today().isoformat()
-    lines = [f"Measured {today} on {machine()} (`python scripts/iphyre_results.py --ckpt {args.ckpt} --plan {args.plan}`).", "",
+    lines = [f"Measured {today} on {machine()} (`python scripts/results/iphyre_results.py --ckpt {args.ckpt} --plan {args.plan}`).", "",
              f"Training: `{args.train_cmd}` on the train split "
              f"({meta.get('n_train', '?')} plays: 5 successful + 5 failed per basic game), {epochs} epochs of "
              f"{tc['segment']}-frame segments (every frame transition once per epoch), batch {tc['batch_size']}, "
@@ -112,7 +112,7 @@ def render(ev, forces, plan, plan_cfg, args, ck, rss_t, rss_p, bonds: str = "") 
         b = json.loads(bench_path.read_text())
         hours = b["paper_3000_epochs_h"]
         lines += ["### Cost", "",
-                  f"`python scripts/bench_iphyre.py --json {bench_path}` (same machine, nothing else running): with the "
+                  f"`python scripts/bench/bench_iphyre.py --json {bench_path}` (same machine, nothing else running): with the "
                   f"shipped integrator ({b.get('integrator', '?')}) a training step of {b['batch']} segments takes "
                   f"{b['train_step_s']:.2f} s ({b['train_segments_per_s']:.0f} segments/s), "
                   f"{b['speedup_vs_all_pairs']:.2f}× faster than sending every object pair through the DeepONet; an epoch "
@@ -215,7 +215,7 @@ def card(ev, args, ck, rss_t) -> str:
         + f" of {tc['segment']}-frame segments, batch {tc['batch_size']} segments, Adam lr {tc['lr']} cosine to {tc['lr_min']}, bf16 matmuls {tc['autocast_bf16']}, "
         f"{augmentation(tc)}, seed {tc['seed']}; {meta.get('wall_s', 0) / 60:.1f} min on {args.train_where}"
         + (f", peak memory {rss_t:.2f} GiB" if rss_t else "") + ".",
-        f"- **Metrics** (`python scripts/iphyre_results.py`): within RMSE {fmt(w, 'rmse')}, cross RMSE {fmt(c, 'rmse')} "
+        f"- **Metrics** (`python scripts/results/iphyre_results.py`): within RMSE {fmt(w, 'rmse')}, cross RMSE {fmt(c, 'rmse')} "
         "(paper 0.048 / 0.131); constant velocity "
         f"{fmt(ev['within_static'], 'rmse')} / {fmt(ev['cross_static'], 'rmse')}; {c.get('diverged', 0)} cross plays diverged "
         "and are left out of both (see docs/RESULTS.md)"
@@ -279,7 +279,7 @@ def main() -> None:
                              "finish extending them before rendering")
         if plan["ckpt_sha256"] != fingerprint(args.plan_ckpt):
             raise SystemExit(f"{args.plan} was not planned with {args.plan_ckpt} (records: sha256 "
-                             f"{plan['ckpt_sha256']}; scripts/iphyre_plan_fingerprint.py names it in older records)")
+                             f"{plan['ckpt_sha256']}; scripts/studies/iphyre_plan_fingerprint.py names it in older records)")
         plan["missing"] = [g for g in cfg.game_list() if not (Path(args.plan) / f"{g}.json").exists()]
         write_json(out / "plan.json", plan)
     block = render(ev, fr, plan, plan_cfg, args, ck, peak_rss_gib(args.train_log), peak_rss_gib(args.plan_log),

@@ -1,6 +1,6 @@
 """Regenerates the PHYRE planning section of docs/RESULTS.md (Table 4): nothing is typed in by hand.
 
-    .venv/bin/python scripts/phyre_plan_results.py --plan runs/phyre_plan --plan-log runs/phyre_plan.0.err runs/phyre_plan.1.err \
+    .venv/bin/python scripts/results/phyre_plan_results.py --plan runs/phyre_plan --plan-log runs/phyre_plan.0.err runs/phyre_plan.1.err \
         --classifier models/phyre/classifier.pt --classifier-log runs/phyre_classifier.err \
         --card models/phyre/classifier_README.md
 
@@ -24,7 +24,7 @@ from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cached_json, machine, named_runs, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = {"ball_cross_template": {"NFF (paper)": 49.22, "RPIN (paper)": 36.58, "DQN (paper)": 30.96,
                                   "random (paper, ≈)": 11.5},
          "ball_within_template": {"RPIN (RPIN paper)": 86.57}}  # the NFF paper reports cross-template only
@@ -193,7 +193,7 @@ def main() -> None:
     ap.add_argument("--reuse", action="store_true",
                     help="reuse out/scorers.json and out/evaluate.json if newer than the classifier and the NFF")
     args = ap.parse_args()
-    args.cmd = (f"python scripts/phyre_plan_results.py --plan {args.plan} --nff {args.nff} --classifier {args.classifier} "
+    args.cmd = (f"python scripts/results/phyre_plan_results.py --plan {args.plan} --nff {args.nff} --classifier {args.classifier} "
                 f"--data {args.data} --test-data {args.test_data}"
                 + ("" if args.section == "phyre-plan" else f" --section {args.section}")
                 + "".join(f" --also {a}" for a in args.also))

@@ -1,6 +1,6 @@
 """Regenerates the N-body section of docs/RESULTS.md from a checkpoint: nothing is typed in by hand.
 
-    .venv/bin/python scripts/nbody_results.py --ckpt models/nbody/nff.pt --data data/nbody [--gradient]
+    .venv/bin/python scripts/results/nbody_results.py --ckpt models/nbody/nff.pt --data data/nbody [--gradient]
 
 Runs the Table 1 evaluation, backward planning (and, with --gradient, the gradient-optimisation planner)
 and the force-field probe, keeps their JSON under out/results/nbody/, and rewrites the text between the
@@ -24,7 +24,7 @@ from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cpu_name, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER_T1 = {  # Table 1, NFF column: (within [0,T], within [0,3T], cross [0,3T])
     "rmse": (0.097, 0.525, 1.226), "fpe": (0.104, 0.592, 1.418), "pce": (0.007, 0.021, 0.035), "r": (0.996, 0.949, 0.803)}
 PAPER_PLAN = {"within": 0.067, "cross": 0.140}  # Table 3, NFF
@@ -227,7 +227,7 @@ def main() -> None:
 
 def publish_all(a: argparse.Namespace, ev: dict, plans: dict, official: dict, field: dict) -> None:
     """Writes the RESULTS section (and the card, with ``--card``) from the measured dicts."""
-    cmd = f"python scripts/nbody_results.py --ckpt {a.ckpt} --data {a.data}" + (
+    cmd = f"python scripts/results/nbody_results.py --ckpt {a.ckpt} --data {a.data}" + (
         f" --gradient --gradient-cross-n {a.gradient_cross_n}" if a.gradient else "")
     block = render(Path(a.ckpt), ev, plans, field, cmd, official)
     print(block)

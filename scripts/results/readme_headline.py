@@ -2,8 +2,8 @@
 the script-written sections of docs/RESULTS.md: nothing in it is typed in. Each row names the section it comes from, the checkpoint and the
 command that reproduces it; a section or row that is missing fails by name.
 
-    python scripts/readme_headline.py            # rewrite both blocks
-    python scripts/readme_headline.py --print    # only print it
+    python scripts/results/readme_headline.py            # rewrite both blocks
+    python scripts/results/readme_headline.py --print    # only print it
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from nff_vision.report import produced_by, read_section, replace_section, table_row
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def first_number(cell: str) -> float:
@@ -98,7 +98,7 @@ def render(table: list[list[str]]) -> str:
     head = ("| result | ours | paper's NFF | best other, published | checkpoint | reproduce |\n"
             "| --- | --- | --- | --- | --- | --- |")
     lines = [f"| {r[0]} | **{r[1]}** | {r[2]} | {r[3]} | `{r[4]}` | `{r[5]}` |" for r in table]
-    return ("Headline results (written by `python scripts/readme_headline.py` from docs/RESULTS.md; lower is "
+    return ("Headline results (written by `python scripts/results/readme_headline.py` from docs/RESULTS.md; lower is "
             "better for RMSE and MSE, higher for success and AUCCESS):\n\n" + head + "\n" + "\n".join(lines)
             + "\n\nThe Table A5 command was recorded when `models/iphyre/nff.pt` was the file now kept as "
             "`models/iphyre/planned/nff.pt` (its planning records name its sha256).")

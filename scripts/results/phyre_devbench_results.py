@@ -1,6 +1,6 @@
 """Writes a PHYRE development-benchmark comparison into docs/RESULTS.md: nothing is typed in by hand.
 
-    .venv/bin/python scripts/phyre_devbench_results.py --run "shipped=runs/dev/ref" \
+    .venv/bin/python scripts/results/phyre_devbench_results.py --run "shipped=runs/dev/ref" \
         --run "projection=runs/dev/proj" --section phyre-devbench-projection [--log runs/dev/proj.log]
 
 Every ``--run NAME=DIR`` is a finished ``nff phyre devbench --out DIR`` scoring run of the same benchmark;
@@ -19,7 +19,7 @@ from nff_vision.domains.phyre import devbench
 from nff_vision.io import write_json
 from nff_vision.report import machine, named_runs, peak_rss_gib, publish
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main() -> None:
@@ -50,7 +50,7 @@ def main() -> None:
     bench = devbench.load(a.bench)
     res = devbench.compare(bench, runs)
     write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
-    cmd = "python scripts/phyre_devbench_results.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+    cmd = "python scripts/results/phyre_devbench_results.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
     lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}` from these scoring runs:"]
     for name, d in runs:
         s = res["runs"][name]["settings"]

@@ -2,7 +2,7 @@
 cross FPE and Table 3 backward-planning MSE (within, cross), with what set it apart and its training wall
 time, written between ``<!-- nbody-ablation:begin -->`` and ``<!-- nbody-ablation:end -->`` of docs/RESULTS.md.
 
-    python scripts/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "robust=runs/x/model.pt"
+    python scripts/results/nbody_ablation.py --run "shipped=models/nbody/nff.pt" --run "robust=runs/x/model.pt"
 
 ``--adaptive-plan TOL`` adds the backward planning again with dopri5 at that tolerance in place of each
 checkpoint's own integrator (``nff nbody plan --integrator adaptive:TOL``).
@@ -62,7 +62,7 @@ def main() -> None:
     write_json(args.out, res)
     extra = [f"--section {args.section}" if args.section != "nbody-ablation" else "",
              f"--adaptive-plan {args.adaptive_plan:g}" if adaptive else ""]
-    cmd = ablation_command("nbody_ablation.py", args.run, *extra)
+    cmd = ablation_command("results/nbody_ablation.py", args.run, *extra)
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
              "this run on the same 200 trajectories per split; RMSE ± SEM over positions; planning MSE over "
              "positions and velocities of the state recovered at t = 0 from step 50):", "",

@@ -3,7 +3,7 @@ diverged plays left out) and the official NFF code's (x, y and θ/10 clipped to 
 ``nff_vision.domains.iphyre.api.official_metrics``), written between ``<!-- iphyre-official:begin -->`` and
 ``<!-- iphyre-official:end -->`` of docs/RESULTS.md.
 
-    python scripts/iphyre_official.py --run "shipped=models/iphyre/nff.pt"
+    python scripts/results/iphyre_official.py --run "shipped=models/iphyre/nff.pt"
 
 Every row is evaluated here, now, by ``api.evaluate``; the constant-velocity rows are the first run's baseline.
 """
@@ -45,7 +45,7 @@ def main() -> None:
     write_json(args.out, evals)
     first = evals[runs[0][0]]
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by "
-             f"`{ablation_command('iphyre_official.py', args.run)}`. Ours: RMSE of moving objects' centres (canvas "
+             f"`{ablation_command('results/iphyre_official.py', args.run)}`. Ours: RMSE of moving objects' centres (canvas "
              "units), plays whose rollout diverged left out. Official: RMSE / PCE / R over x, y and θ/10 of moving "
              "objects, each clipped to [0, 1], every play (`api.official_metrics`). Mean ± SEM over plays.", "",
              "| model | split | RMSE, our count | RMSE / PCE / R, the official code's count |", "| --- " * 4 + "|"]

@@ -1,6 +1,6 @@
 """One trained N-body field under several test-time integrators: Table 1 and backward planning per integrator.
 
-    python scripts/nbody_test_integrators.py --ckpt runs/inv/full5000/model.pt \
+    python scripts/studies/nbody_test_integrators.py --ckpt runs/inv/full5000/model.pt \
         --integrator verlet:0.1 --integrator verlet:0.02 --integrator adaptive:1e-6 [--results docs/RESULTS.md]
 
 Each integrator's evaluation and planning (``nff_vision.domains.nbody.api``, the same calls as
@@ -55,7 +55,7 @@ def main() -> None:
     ap.add_argument("--section", default="nbody-test-integrators", help="the docs/RESULTS.md markers to write between")
     a = ap.parse_args()
     rows = [row(spec, measure(a.ckpt, a.data, spec, Path(a.out) / f"{spec}.json")) for spec in a.integrator]
-    cmd = " ".join(["python scripts/nbody_test_integrators.py --ckpt", a.ckpt, *(f"--integrator {s}" for s in a.integrator),
+    cmd = " ".join(["python scripts/studies/nbody_test_integrators.py --ckpt", a.ckpt, *(f"--integrator {s}" for s in a.integrator),
                     *([f"--out {a.out} --section {a.section}"] if a.section != "nbody-test-integrators" else [])])
     publish(a.results, a.section, [
         f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (RMSE ± SEM over positions, 200 "

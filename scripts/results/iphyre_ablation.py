@@ -2,7 +2,7 @@
 data, its integrator, epochs, augmentation and training wall time, written between ``<!-- iphyre-ablation:begin -->``
 and ``<!-- iphyre-ablation:end -->`` of docs/RESULTS.md.
 
-    python scripts/iphyre_ablation.py --run "shipped=models/iphyre/nff.pt" --run "verlet 0.02=runs/iphyre_vm/model.pt"
+    python scripts/results/iphyre_ablation.py --run "shipped=models/iphyre/nff.pt" --run "verlet 0.02=runs/iphyre_vm/model.pt"
 
 Every row is evaluated here, now, by ``nff_vision.domains.iphyre.api.evaluate`` (plays whose rollout diverged are
 counted and left out of that row). With ``--paired``, every row after the first is also compared with the first
@@ -76,7 +76,7 @@ def main() -> None:
     evals = {name: evaluate(ckpt, args.data, baseline=False) for name, ckpt in runs}
     write_json(args.out, evals)
     extra = [*(["--paired"] if args.paired else []), *([f"--section {args.section}"] if args.section != "iphyre-ablation" else [])]
-    cmd = ablation_command("iphyre_ablation.py", args.run, *extra, *([f"--out {args.out}"] if extra else []))
+    cmd = ablation_command("results/iphyre_ablation.py", args.run, *extra, *([f"--out {args.out}"] if extra else []))
     lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (every row evaluated in "
              "this run on the same plays, less each row's diverged ones; RMSE ± SEM / FPE / R over moving objects' "
              "centres; outcome right: how often the whole rollout gets the play's outcome, as the planner reads it; "

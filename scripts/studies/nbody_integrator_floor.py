@@ -1,6 +1,6 @@
 """How well can a fixed-step solver do with the *exact* 1/r^2 law? (the floor under every learned model)
 
-    .venv/bin/python scripts/nbody_integrator_floor.py [--data data/nbody] [--json out/results/nbody/floor.json]
+    .venv/bin/python scripts/studies/nbody_integrator_floor.py [--data data/nbody] [--json out/results/nbody/floor.json]
 
 Integrates Newton's force (float64) with each method from the true initial state of every within and
 cross trajectory and scores the rollouts against REBOUND with the Table 1 metrics. Close encounters

@@ -1,9 +1,9 @@
 """What limits PHYRE planning: every candidate's real outcome beside its NFF-predicted scores.
 
-    .venv/bin/python scripts/phyre_rank_study.py --out runs/phyre_rank_study --nff models/phyre/nff.pt \
+    .venv/bin/python scripts/studies/phyre_rank_study.py --out runs/phyre_rank_study --nff models/phyre/nff.pt \
         --classifier models/phyre/classifier.pt --candidates 1000 --tasks-per-template 10 [--shard 0/2]
-    .venv/bin/python scripts/phyre_rank_study.py --out runs/phyre_rank_study --report [--plan runs/phyre_plan_v05c]
-    .venv/bin/python scripts/phyre_rank_study.py --out runs/study_a runs/study_b --report   # studied in chunks
+    .venv/bin/python scripts/studies/phyre_rank_study.py --out runs/phyre_rank_study --report [--plan runs/phyre_plan_v05c]
+    .venv/bin/python scripts/studies/phyre_rank_study.py --out runs/study_a runs/study_b --report   # studied in chunks
 
 The first form scores a fold's test tasks the way ``nff phyre plan`` does (same tasks, candidates and
 rollouts) and also simulates *every* valid candidate in the real simulator, keeping per task (one ``.npz``,

@@ -1,8 +1,8 @@
 """Does a scorer learned from the NFF's predicted goal-gap series rank PHYRE candidates better than the
-touching rule? Reads finished rank studies (``scripts/phyre_rank_study.py``: every candidate's predicted
+touching rule? Reads finished rank studies (``scripts/studies/phyre_rank_study.py``: every candidate's predicted
 gap ``[V, T]``, classifier score and real status).
 
-    .venv/bin/python scripts/phyre_learned_rank.py --study runs/g/rank10 runs/g/rank_next10 [--listwise] [--no-clf]
+    .venv/bin/python scripts/studies/phyre_learned_rank.py --study runs/g/rank10 runs/g/rank_next10 [--listwise] [--no-clf]
 
 Per candidate: the capped gap series, frames touching, longest touching run, first touching frame,
 touching at the end, the smallest gap, the touching rule's within-task percentile, whether the rollout
@@ -31,7 +31,7 @@ def load(dirs: list[str]) -> list[tuple[str, dict]]:
     for d in dirs:
         files = sorted(Path(d).glob("*.npz"))
         if not files:
-            raise SystemExit(f"{d} holds no study files (*.npz); run scripts/phyre_rank_study.py --out {d} first")
+            raise SystemExit(f"{d} holds no study files (*.npz); run scripts/studies/phyre_rank_study.py --out {d} first")
         for f in files:
             try:
                 out.append((f.stem.replace("-", ":"), dict(np.load(f))))

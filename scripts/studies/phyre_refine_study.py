@@ -1,11 +1,11 @@
 """Does refining the NFF on a test task's own failed attempts rank that task's candidates better?
 
-    .venv/bin/python scripts/phyre_refine_study.py --study runs/g/rank10 --out runs/g/refine10 \
+    .venv/bin/python scripts/studies/phyre_refine_study.py --study runs/g/rank10 --out runs/g/refine10 \
         --refinements 3 [--steps 20 --lr 3e-4] [--shard 0/2]
-    .venv/bin/python scripts/phyre_refine_study.py --study runs/g/rank10 --out runs/g/refine10 --report
-    .venv/bin/python scripts/phyre_refine_study.py --prediction data/generated/phyre/fold1_test_a10 [--steps 20 --lr 3e-4]
+    .venv/bin/python scripts/studies/phyre_refine_study.py --study runs/g/rank10 --out runs/g/refine10 --report
+    .venv/bin/python scripts/studies/phyre_refine_study.py --prediction data/generated/phyre/fold1_test_a10 [--steps 20 --lr 3e-4]
 
-A rank study (``scripts/phyre_rank_study.py``) holds, per task, every valid candidate's real status and
+A rank study (``scripts/studies/phyre_rank_study.py``) holds, per task, every valid candidate's real status and
 the shipped NFF's predicted goal gaps. This script replays the plan's analytic order (touching, spread)
 on it, and after each of the first ``--refinements`` failed attempts it asks the real simulator for that
 attempt's rollout, fine-tunes a copy of the NFF on the task's failed rollouts so far (``refine.refine``)

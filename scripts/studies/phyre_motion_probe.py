@@ -1,6 +1,6 @@
 """Do the predicted contacts set the right objects in motion, turning the right way? A probe of chains of events.
 
-    .venv/bin/python scripts/phyre_motion_probe.py --run shipped=models/phyre/nff.pt \
+    .venv/bin/python scripts/studies/phyre_motion_probe.py --run shipped=models/phyre/nff.pt \
         --run "third law=runs/d2/third_law_reduced/model.pt" --section phyre-motion-probe
 
 For the first solving candidate (in cache order) of the first ``--tasks-per-template`` tasks of each template
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MOVED_PX = 10.0
 TURNED_DEG = 10.0
 MOVE_S, TURN_S = 5, 2  # frames are 1 s apart
@@ -115,7 +115,7 @@ def main() -> None:
             per_template[template] = summarize([r for r in rows[name] if r["task"].startswith(template)])
         res["runs"][name] = {"nff": fingerprint(ckpt), "all": summarize(rows[name]), "per_template": per_template}
     write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
-    cmd = "python scripts/phyre_motion_probe.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+    cmd = "python scripts/studies/phyre_motion_probe.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
     lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}`: the first solving candidate of "
              f"{len(todo)} benchmark tasks ({a.tasks_per_template} per template), real rollout beside the "
              f"prediction; movers moved > {MOVED_PX:g} px by {MOVE_S} s in reality (the placed ball excepted), "

@@ -1,6 +1,6 @@
 """Writes the per-fold PHYRE table into docs/RESULTS.md (block ``phyre-folds``): nothing is typed in by hand.
 
-    .venv/bin/python scripts/phyre_folds_results.py --bench runs/folds_cross [--bench runs/folds_within]
+    .venv/bin/python scripts/results/phyre_folds_results.py --bench runs/folds_cross [--bench runs/folds_within]
 
 Every ``--bench DIR`` is an ``nff phyre benchmark --out DIR`` directory (one setup each); its finished folds
 are one row each, then their mean ± std beside RPIN's and DQN's per-fold numbers. The JSON is kept under
@@ -18,7 +18,7 @@ from nff_vision.domains.phyre import benchmark
 from nff_vision.io import write_json
 from nff_vision.report import machine, publish
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main() -> None:
@@ -29,7 +29,7 @@ def main() -> None:
     a = ap.parse_args()
     merged = {d: benchmark.merge(d) for d in a.bench}
     write_json(ROOT / "out" / "results" / f"{a.section}.json", merged)
-    cmd = "python scripts/phyre_folds_results.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+    cmd = "python scripts/results/phyre_folds_results.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
     lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}`; each fold by "
              "`nff phyre benchmark --setup SETUP --folds F --out DIR` (stage commands in DIR/fold<F>/stages.json):", ""]
     for d, res in merged.items():
