@@ -78,6 +78,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", default="out/iphyre_forces.png", help="picture to write (default out/iphyre_forces.png)")
     f.add_argument("--json", default=None, help="also write the force responses here")
     f.set_defaults(func=_forces)
+    sn = v.add_parser("snapshots", help="which epoch of a training run rolls out best: every snapshot on whole plays")
+    sn.add_argument("--run", action="append", required=True,
+                    help="repeatable; a training output directory with snapshots/ (train.snapshot_every=K)")
+    sn.add_argument("--data", default="data/generated/iphyre", help="dataset directory (default data/generated/iphyre)")
+    sn.add_argument("--splits", nargs="+", default=["val", "within", "cross"],
+                    help="splits to roll every snapshot out on (default val within cross)")
+    sn.add_argument("--select", default="val", help="the split that chooses the epoch (default val)")
+    sn.add_argument("--pick", default="", help="copy the chosen snapshot of the (single) run to this path")
+    sn.set_defaults(func=_snapshots)
     add_bench_verb(v, "iphyre")
 
 
@@ -122,6 +131,23 @@ def _plan(a: argparse.Namespace) -> None:
     if a.json:
         write_json(a.json, res)
         print(f"wrote {a.json}")
+
+
+def _snapshots(a: argparse.Namespace) -> None:
+    import shutil
+
+    from ..domains.iphyre.snapshots import choose
+    from ..io import atomic_path
+
+    if a.pick and len(a.run) != 1:
+        raise ValueError("--pick copies one run's choice: give one --run")
+    for run in a.run:
+        best, table = choose(run, a.data, a.splits, a.select)
+        print(table)
+        if a.pick:
+            with atomic_path(a.pick) as tmp:
+                shutil.copyfile(best, tmp)
+            print(f"copied {best} to {a.pick}")
 
 
 def _rollout(a: argparse.Namespace) -> None:

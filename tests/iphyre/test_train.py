@@ -10,7 +10,7 @@ import torch
 from nff_vision.config import from_dict
 from nff_vision.core.registry import create_model
 from nff_vision.domains.iphyre import plan as P
-from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, metrics, rollout, train
+from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, rollout, train
 from nff_vision.domains.iphyre.data import save, stack, to_trajectories
 from nff_vision.domains.iphyre.simulate import play
 from nff_vision.core.train import TrainConfig
@@ -152,3 +152,25 @@ def test_scoring_ranks_by_predicted_ball_depth():
     acts = np.array([[0.0, 0.0], [0.1, 0.1]])  # nothing removed vs both blocks removed at once
     s = P.score(m, scene, "support", acts, chunk=10)
     assert s.shape == (2,) and s[1] > 1.0  # with no support the ball falls out of the canvas
+
+
+def test_snapshot_selection_chooses_the_trained_epoch_and_caches_its_numbers(trained, support_data, tmp_path):
+    import shutil
+
+    from nff_vision.core.checkpoint import save_checkpoint
+    from nff_vision.domains.iphyre.snapshots import choose
+
+    snaps = tmp_path / "run" / "snapshots"
+    snaps.mkdir(parents=True)
+    torch.manual_seed(1)
+    save_checkpoint(snaps / "epoch_00001.pt", create_model("iphyre_nff", SMALL))  # untrained weights
+    shutil.copyfile(trained, snaps / "epoch_00002.pt")
+    best, table = choose(tmp_path / "run", support_data, ["within"], "within")
+    assert best.name == "epoch_00002.pt"
+    assert "| 2 **chosen** |" in table and "| 1 |" in table
+    assert json.loads((snaps / "epoch_00001.eval.json").read_text())["within"]["rmse"] > \
+        json.loads((snaps / "epoch_00002.eval.json").read_text())["within"]["rmse"]
+    with pytest.raises(ValueError, match="--select val must be one of --splits"):
+        choose(tmp_path / "run", support_data, ["within"], "val")
+    with pytest.raises(FileNotFoundError, match="has no epoch_"):
+        choose(tmp_path, support_data, ["within"], "within")
