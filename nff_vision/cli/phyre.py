@@ -32,6 +32,12 @@ PLAN_HELP = {  # nff phyre plan's settings (domains.phyre.plan.PlanConfig)
 }
 
 
+def add_nff_option(p: argparse.ArgumentParser) -> None:
+    """``--nff`` (alias ``--ckpt``): the one NFF checkpoint a verb takes, the shipped one by default."""
+    p.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
+                   help="the NFF checkpoint (default models/phyre/nff.pt; --ckpt is the same flag)")
+
+
 NAME, HELP = "phyre", "PHYRE ball tier through the real simulator (Python 3.9 bridge)"
 
 
@@ -80,8 +86,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     tc.add_argument("--nff", default=None, help="the NFF checkpoint predicting them (with --rollouts nff|both)")
 
     c = v.add_parser("score", help="classifier and analytic scorer on real and NFF-predicted rollouts")
-    c.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
-                   help="the NFF checkpoint (default models/phyre/nff.pt; --ckpt is the same flag)")
+    add_nff_option(c)
     c.add_argument("--classifier", default=shipped("models/phyre/classifier.pt"),
                    help="the classifier checkpoint (default models/phyre/classifier.pt)")
     c.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
@@ -91,8 +96,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     c.set_defaults(func=_score)
 
     pl = v.add_parser("plan", help="rank candidate actions with NFF rollouts; AUCCESS by the real simulator")
-    pl.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
-                    help="the NFF checkpoint (default models/phyre/nff.pt; --ckpt is the same flag)")
+    add_nff_option(pl)
     pl.add_argument("--classifier", default=shipped("models/phyre/classifier.pt"), help="'none' = analytic scorer only")
     pl.add_argument("--out", default="runs/phyre_plan", help="one record per task here (resumable)")
     pl.add_argument("--shard", default="0/1", help="i/n: plan every n-th task from the i-th")
@@ -109,8 +113,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "tasks 21-50 of each cross-template test template of fold 1)")
     d.add_argument("--build", action="store_true",
                    help="(re)build --bench: place and really simulate every candidate of its tasks")
-    d.add_argument("--nff", "--ckpt", dest="nff", default=shipped("models/phyre/nff.pt"),
-                   help="the NFF checkpoint to score with (--ckpt is the same flag)")
+    add_nff_option(d)
     d.add_argument("--set", nargs="*", default=[], metavar="SECTION.KEY=VALUE",
                    help="model.KEY=VALUE: test-time changes to the NFF's model config, e.g. "
                         "model.project_contacts=true; bench.KEY=VALUE: which tasks --build takes (BenchConfig: "
@@ -130,8 +133,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=_devbench)
 
     e = v.add_parser("evaluate", help="centre error and mask IoU over time against the real simulator")
-    e.add_argument("--ckpt", "--nff", dest="ckpt", default=shipped("models/phyre/nff.pt"),
-                   help="the NFF checkpoint (default models/phyre/nff.pt; --nff is the same flag)")
+    add_nff_option(e)
     e.add_argument("--data", required=True, help="a dataset directory of held-out tasks")
     e.add_argument("--json", default=None, help="also write the results here")
     e.add_argument("--held-out", action="store_true",
@@ -141,8 +143,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_evaluate)
 
     r = v.add_parser("rollout", help="true frames (real phyre) beside the model's predicted frames")
-    r.add_argument("--ckpt", "--nff", dest="ckpt", default=shipped("models/phyre/nff.pt"),
-                   help="the NFF checkpoint (default models/phyre/nff.pt; --nff is the same flag)")
+    add_nff_option(r)
     r.add_argument("--task", required=True, help="task id, e.g. 00023:471")
     r.add_argument("--action", required=True, help="x,y,r in [0, 1]")
     r.add_argument("--out", required=True, help=".gif or .png")
@@ -150,8 +151,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=_rollout)
 
     f = v.add_parser("field", help="the force field on a red ball: real simulator vs learned (Fig. 3(a))")
-    f.add_argument("--ckpt", "--nff", dest="ckpt", default=shipped("models/phyre/nff.pt"),
-                   help="the NFF checkpoint (default models/phyre/nff.pt; --nff is the same flag)")
+    add_nff_option(f)
     f.add_argument("--tasks", required=True, help="comma-separated task ids, e.g. 00000:001,00002:017")
     f.add_argument("--grid", type=int, default=64, help="balls per side of the grid (paper: 64)")
     f.add_argument("--radius", type=float, default=0.2, help="the ball's action radius in [0, 1]")
@@ -333,7 +333,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     from ..domains.phyre.api import evaluate
     from ..io import write_json
 
-    res = evaluate(args.ckpt, args.data, held_out=args.held_out, integrator=integrator_option(args),
+    res = evaluate(args.nff, args.data, held_out=args.held_out, integrator=integrator_option(args),
                    device=device_option(args))
     print(f"{res['rollouts']} rollouts; per frame (model | nothing moves):")
     for t, (ce, cs, i, i0, dv) in enumerate(zip(res["center_err_median"], res["center_err_static_median"],
@@ -353,7 +353,7 @@ def _rollout(args: argparse.Namespace) -> None:
     from ..domains.phyre.masks import to_rgb
 
     action = viz.parse_action(args.action)
-    model = load_model(args.ckpt, device_option(args), domain="phyre")
+    model = load_model(args.nff, device_option(args), domain="phyre")
     with PhyreWorker() as w:
         true, pred, status = rollout_frames(model, w, args.task, action)
     viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), args.out)
@@ -368,7 +368,7 @@ def _field(args: argparse.Namespace) -> None:
     from ..domains.phyre.bridge import PhyreWorker
     from ..io import write_json
 
-    model = load_model(args.ckpt, device_option(args), domain="phyre")
+    model = load_model(args.nff, device_option(args), domain="phyre")
     actions = field.grid_actions(args.grid, args.radius)
     panels, report = [], {}
     tasks = [t for t in args.tasks.split(",") if t]

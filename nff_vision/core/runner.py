@@ -2,7 +2,7 @@
 
 A domain plugs in through ``Domain``: how it reads one split file, its training loss, and when a rollout
 counts as diverged. N-body and I-PHYRE are such domains (``domains/*/api.py``); PHYRE trains from masks
-through its own data path and shares the checkpoint step (``save_final``, ``train_wall_s``).
+through its own data path and shares the checkpoint steps (``save_final``, ``save_best``).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from torch import nn
 from ..config import to_dict
 from ..io import DataFileError
 from ..runtime import model_device
-from .checkpoint import save_checkpoint
+from .checkpoint import read_checkpoint, save_checkpoint
 from .data import Trajectories
 from .experiment import Experiment
 from .registry import create_model
@@ -79,6 +79,22 @@ def save_final(out_dir: str | os.PathLike, model: nn.Module, exp: Experiment, hi
     final = Path(out_dir) / "model.pt"
     save_checkpoint(final, model, train_config=to_dict(exp.train), history=hist, **exp.checkpoint_fields(),
                     meta={**meta, "wall_s": train_wall_s(hist)})
+    return final
+
+
+def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) -> Path:
+    """Writes ``out_dir/model.pt`` from ``fit``'s ``best.pt``: the weights of the epoch with the lowest
+    validation loss, with the run's history, its meta plus ``meta``, the training wall time and
+    ``selected_epoch``. Returns its path. PHYRE keeps these (a classifier overfits its training tasks within
+    a few epochs; the NFF's rare runaway batches can set it back late in a run); N-body's and I-PHYRE's
+    recipes keep the last epoch's weights (``save_final``)."""
+    best = read_checkpoint(Path(out_dir) / "best.pt")
+    model = create_model(best["model_name"], best["model_config"])
+    model.load_state_dict(best["state_dict"])
+    final = Path(out_dir) / "model.pt"
+    meta = {**best["meta"], **(meta or {}), "wall_s": train_wall_s(hist),
+            "selected_epoch": best["epoch"]}
+    save_checkpoint(final, model, train_config=best["train_config"], history=hist, meta=meta)
     return final
 
 

@@ -16,7 +16,6 @@ import torch
 
 from nff_vision.core import TrainConfig, create_model, segments
 from nff_vision.core.budget import parallel_seconds_per_step, seconds_per_step
-from nff_vision.core.train import segment_loss
 from nff_vision.domains.nbody.data import load_trajectories
 from nff_vision.domains.nbody.model import interaction_mask
 from nff_vision.io import write_json

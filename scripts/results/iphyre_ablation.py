@@ -13,7 +13,6 @@ row is the better one (a paired difference is far more precise than two means ov
 from __future__ import annotations
 
 import datetime
-from pathlib import Path
 
 import torch
 

@@ -57,8 +57,9 @@ def test_the_domain_bench_verb_is_the_bench_table_of_that_domain():
 
 def test_every_phyre_verb_of_one_nff_takes_it_as_nff_or_ckpt():
     p = build_parser(["phyre"])
-    verbs = (("score", "nff", ["--data", "d"]), ("plan", "nff", []), ("devbench", "nff", []),
-             ("evaluate", "ckpt", ["--data", "d"]), ("field", "ckpt", ["--tasks", "00010:000", "--out", "f.png"]))
-    for verb, dest, more in verbs:
+    verbs = (("score", ["--data", "d"]), ("plan", []), ("devbench", []), ("evaluate", ["--data", "d"]),
+             ("rollout", ["--task", "00010:000", "--action", "0.5,0.5,0.5", "--out", "r.gif"]),
+             ("field", ["--tasks", "00010:000", "--out", "f.png"]))
+    for verb, more in verbs:
         for flag in ("--nff", "--ckpt"):
-            assert getattr(p.parse_args(["phyre", verb, flag, "x.pt", *more]), dest) == "x.pt", (verb, flag)
+            assert p.parse_args(["phyre", verb, flag, "x.pt", *more]).nff == "x.pt", (verb, flag)

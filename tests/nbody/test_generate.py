@@ -1,7 +1,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from nff_vision.domains.nbody.generate import SPLITS, draw_initial_states, simulate
 

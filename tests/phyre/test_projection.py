@@ -1,5 +1,4 @@
 """Non-penetration in the vision NFF's integrator (``PhyreNFFConfig.project_contacts``)."""
-import numpy as np
 import pytest
 import torch
 

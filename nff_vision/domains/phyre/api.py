@@ -10,8 +10,8 @@ import numpy as np
 import torch
 
 from ...config import to_dict
-from ...core.checkpoint import load_model, read_checkpoint, save_checkpoint
-from ...core.runner import save_final, train_wall_s
+from ...core.checkpoint import load_model, read_checkpoint
+from ...core.runner import save_best, save_final
 from ...core.data import Trajectories
 from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
@@ -334,20 +334,6 @@ def with_predictions(nff, traj: Trajectories, bank: BankBuilder, keep_true: bool
     cat = lambda a, b: torch.cat([a, b])  # noqa: E731
     return Trajectories(cat(traj.q, pred.q), cat(traj.qd, pred.qd), cat(traj.length, pred.length),
                         cat(traj.valid, pred.valid), traj.dt, {k: cat(v, pred.ctx[k]) for k, v in traj.ctx.items()})
-
-
-def save_best(out_dir: str | os.PathLike, hist: dict, meta: dict | None = None) -> Path:
-    """Writes ``out_dir/model.pt``: the weights of the epoch with the lowest validation loss (``best.pt``),
-    with the run's history, its meta plus ``meta``, and ``selected_epoch``. A classifier overfits its training
-    tasks within a few epochs; the NFF's rare runaway batches can set it back late in a run."""
-    best = read_checkpoint(Path(out_dir) / "best.pt")
-    model = create_model(best["model_name"], best["model_config"])
-    model.load_state_dict(best["state_dict"])
-    final = Path(out_dir) / "model.pt"
-    meta = {**best["meta"], **(meta or {}), "wall_s": train_wall_s(hist),
-            "selected_epoch": best["epoch"]}
-    save_checkpoint(final, model, train_config=best["train_config"], history=hist, meta=meta)
-    return final
 
 
 def roc_auc(score: np.ndarray, y: np.ndarray) -> float:
