@@ -213,7 +213,7 @@ def _generate(args: argparse.Namespace) -> None:
     info = ds.summary()
     dt = time.perf_counter() - t0
     print(f"{out}: {info['tasks']}/{info['planned_tasks']} tasks, {info['trajectories']} trajectories "
-          f"({info['solved']} solved), {info['bytes'] / 2**20:.1f} MiB; this run {dt:.1f} s")
+          f"({info['solved']} solved), {info['bytes'] / 2**20:.1f} MiB; this run {dt:.1f} s; digest {info['digest']}")
 
 
 def _import(args: argparse.Namespace) -> None:

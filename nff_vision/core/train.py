@@ -283,6 +283,10 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         if saved != to_dict(cfg):
             raise ValueError(f"{last} belongs to a run with another training config ({ck.get('train_config')}); "
                              "resume it with that config, or train into a new --out directory")
+        was, now = ck.get("meta", {}).get("data_digest"), (meta or {}).get("data_digest")
+        if was and now and was != now:
+            raise ValueError(f"{last} was trained on data with digest {was}, this data's is {now}: regenerate "
+                             "the run's data exactly, or train into a new --out directory")
         model.load_state_dict(ck["state_dict"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])

@@ -109,6 +109,22 @@ def test_resumed_training_equals_uninterrupted(nbody_data, tmp_path):
         fit(model(), tr, TrainConfig(epochs=8, batch_size=512), tmp_path / "part", progress=False)
 
 
+def test_a_run_does_not_resume_on_data_with_another_digest(nbody_data, tmp_path):
+    tr = load_trajectories(nbody_data / "train.npz").select(slice(0, 8))
+    cfg = TrainConfig(epochs=2, batch_size=512, checkpoint_every=1)
+
+    def model():
+        torch.manual_seed(0)
+        return create_model("nbody_nff", {**SMALL_MODEL, "hidden": 16})
+
+    fit(model(), tr, cfg, tmp_path / "run", progress=False, until=1, meta={"data_digest": "aaa"})
+    with pytest.raises(ValueError, match="digest aaa, this data's is bbb"):
+        fit(model(), tr, cfg, tmp_path / "run", progress=False, meta={"data_digest": "bbb"})
+    hist = fit(model(), tr, cfg, tmp_path / "run", progress=False, meta={"data_digest": "aaa"})
+    assert hist["epoch"] == [1, 2]  # the same data resumes
+    assert read_checkpoint(tmp_path / "run" / "last.pt")["meta"]["data_digest"] == "aaa"
+
+
 def test_training_can_start_from_another_checkpoints_weights(nbody_data, tmp_path):
     tr = load_trajectories(nbody_data / "train.npz").select(slice(0, 8))
 

@@ -112,3 +112,21 @@ def test_the_example_video_imports_and_shows_its_bar_knocked_over(tmp_path):
     assert turns[2] > 20  # the gray bar tips over
     found = np.array([disc_radius(m) for m in shard.masks(0, slice(0, 1))[0]])
     assert (found[4:] > 5).all() and (found[:4] == 0).all()  # the green and red balls are discs, the rest not
+
+
+def test_a_datasets_digest_follows_its_shards_bytes(tmp_path):
+    """Two imports of the same video have one digest; a shard whose bytes differ changes it."""
+    import json
+
+    from nff_vision.domains.phyre.dataset import PhyreDataset
+
+    from ..paths import REPO
+
+    video = REPO / "data" / "examples" / "mask_video.npz"
+    a, b = (import_videos([video], tmp_path / name) for name in ("a", "b"))
+    assert a.digest() == b.digest() == a.summary()["digest"] and len(a.digest()) == 64
+    manifest = tmp_path / "b" / "manifest.json"
+    m = json.loads(manifest.read_text())
+    m["shards"][0]["sha256"] = "0" * 64  # as if the shard had other bytes
+    manifest.write_text(json.dumps(m))
+    assert PhyreDataset(tmp_path / "b").digest() != a.digest()

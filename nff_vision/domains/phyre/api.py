@@ -64,7 +64,8 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
         val_idx = [i for i in val_idx if i in shards]
     return train_on_shards((ds.shard(i) for i in tr_idx), out_dir, exp, (ds.shard(i) for i in val_idx),
                            progress, device, dt=ds.config.stride / 60.0,
-                           meta={"data": str(data_dir), "train_tasks": len(tr_idx), "val_tasks": len(val_idx),
+                           meta={"data": str(data_dir), "data_digest": ds.digest(), "train_tasks": len(tr_idx),
+                                 "val_tasks": len(val_idx),
                                  "val_task_ids": [ds.entries[i]["task"] for i in val_idx]})
 
 

@@ -40,6 +40,7 @@ Padding repeats the last frame, so a solved rollout does not end in a tell-tale 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -333,7 +334,13 @@ class PhyreDataset:
         st = np.concatenate([np.asarray(e["statuses"]) for e in self.entries]) if self.entries else np.zeros(0)
         return {"tasks": len(self.entries), "planned_tasks": len(self.manifest["tasks"]),
                 "trajectories": int(len(st)), "solved": int((st == 1).sum()), "unsolved": int((st == -1).sum()),
-                "bytes": int(sum(e["bytes"] for e in self.entries))}
+                "bytes": int(sum(e["bytes"] for e in self.entries)), "digest": self.digest()}
+
+    def digest(self) -> str:
+        """sha256 over the finished shards' task ids and checksums, in the manifest's order: equal for two
+        generations exactly when they hold the same shards byte for byte (a regenerated dataset is checked
+        against the digest a run recorded)."""
+        return hashlib.sha256("".join(e["task"] + e["sha256"] for e in self.entries).encode()).hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------------------
