@@ -38,6 +38,15 @@ def test_mask_sdf_matches_the_brute_force_distance_outside_and_is_negative_insid
     assert np.median(np.linalg.norm(g, axis=1)) > 0.9
 
 
+def test_a_diverged_nan_point_reads_the_sdf_without_changing_the_finite_ones():
+    bank, com, _, _ = _bank_with(jar_like_mask())
+    pts = torch.tensor([[0.01, -0.02], [0.05, 0.03]])
+    ids = torch.ones(3, dtype=torch.long)
+    value, grad = contact.grid_sdf(bank.sdf, ids, torch.cat([pts, torch.tensor([[float("nan"), 0.0]])]))
+    alone = contact.grid_sdf(bank.sdf, ids[:2], pts)
+    assert torch.equal(value[:2], alone[0]) and torch.equal(grad[:2], alone[1])  # no index error, same numbers
+
+
 def test_boundary_samples_lie_on_the_outline_and_start_at_the_extremes():
     mask = np.zeros((256, 256), bool)
     mask[100:106, 50:150] = True  # a horizontal bar

@@ -66,8 +66,10 @@ def grid_sdf(sdf: torch.Tensor, grid_id: torch.Tensor, p: torch.Tensor) -> tuple
     ``p`` ``[..., 2]`` (scene units); points off the canvas read its border."""
     u = (p[..., 0] * SCENE + CANVAS / 2 - CELL / 2 - 0.5) / CELL  # continuous column index
     v = (p[..., 1] * SCENE + CANVAS / 2 - CELL / 2 - 0.5) / CELL
-    u = u.clamp(0, GRID - 1 - 1e-4)
-    v = v.clamp(0, GRID - 1 - 1e-4)
+    # a diverged rollout's NaN point reads cell 0 (a NaN index is no index); its state stays NaN, so the
+    # rollout still counts as diverged and a training loss as non-finite
+    u = torch.nan_to_num(u, nan=0.0).clamp(0, GRID - 1 - 1e-4)
+    v = torch.nan_to_num(v, nan=0.0).clamp(0, GRID - 1 - 1e-4)
     u0, v0 = u.floor().long(), v.floor().long()
     fu, fv = u - u0, v - v0
     flat = sdf.reshape(-1)
