@@ -46,7 +46,7 @@ def refine_config(args):
 
 def study_task(worker, nff, cache: np.ndarray, task: str, d: dict, args, rcfg) -> dict:
     """One task's orders after 0..``args.refinements`` refinements, as attempt logs."""
-    from nff_vision.domains.phyre.plan import later_order, refined_orders
+    from nff_vision.planning.rankers import later_order, refined_orders
     from nff_vision.domains.phyre.refine import observed_shard, refine
 
     status, wall = d["status"], []

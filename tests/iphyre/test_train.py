@@ -84,11 +84,6 @@ def test_refinement_runs_in_bf16_only_when_asked(trained, monkeypatch):
     assert from_dict(P.PlanConfig, old) == P.PlanConfig()  # records from before the field resume unchanged
 
 
-def test_cumulative_success_is_one_minus_product_of_failures():
-    s = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]], bool)  # 4 trials, 3 rounds
-    np.testing.assert_allclose(P.cumulative(s), [0.25, 1 - 0.75 * 0.75, 1 - 0.75 ** 3])
-
-
 def test_plan_records_resume_and_refuse_another_config(trained, tmp_path):
     cfg = P.PlanConfig(candidates=16, rounds=2, trials=2, games="support", refine_epochs=2)
     res = P.run(trained, tmp_path, cfg, progress=False)

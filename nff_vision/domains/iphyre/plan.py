@@ -27,15 +27,13 @@ from ...config import config_diff, from_dict, to_dict
 from ...core.data import Trajectories
 from ...core.train import TrainConfig, fine_tune
 from ...io import write_json
+from ...planning.planners import VARIANTS, cumulative, interactive_trial
 from ...planning.records import RunRecords, parse_shard
 from ...runtime import model_device
 from . import games as G
 from .api import dynamic_loss
 from .data import stack, to_trajectories
 from .simulate import Episode, eliminable_centres, play, sample_actions
-
-VARIANTS = ("refined", "fixed", "random")
-
 
 @dataclasses.dataclass
 class PlanConfig:
@@ -160,35 +158,25 @@ def first_pick(model: torch.nn.Module, game: str, cfg: PlanConfig, trial: int) -
 
 def plan_game(model: torch.nn.Module, game: str, cfg: PlanConfig, first_trial: int = 0) -> dict[str, Any]:
     """Trials ``first_trial .. cfg.trials - 1`` of one game (each seeded by its index alone, so trials planned
-    later extend a record exactly); returns per-variant success per round ``[trials, rounds]`` and the actions."""
+    later extend a record exactly; ``planners.interactive_trial``); returns per-variant success per round
+    ``[trials, rounds]`` and the actions."""
     scene = initial_scene(game)
     E = len(eliminable_centres(game))
-    success = {v: np.zeros((cfg.trials - first_trial, cfg.rounds), bool) for v in VARIANTS}
-    executed: dict[str, list] = {v: [] for v in VARIANTS}
-    for row, trial in enumerate(range(first_trial, cfg.trials)):
+
+    def execute(a: np.ndarray):
+        ep = play(game, a)
+        return ep.success, ep
+
+    trials = []
+    for trial in range(first_trial, cfg.trials):
         rng = trial_rng(cfg, game, trial)
-        tuned, observed = model, []
-        for r in range(cfg.rounds):
-            cands = draw_candidates(E, cfg.candidates, rng)
-            fixed_scores = score(model, scene, game, cands, cfg.chunk_frames)
-            picks = {"fixed": cands[int(np.argmax(fixed_scores))], "random": cands[int(rng.integers(len(cands)))]}
-            picks["refined"] = picks["fixed"] if tuned is model else \
-                cands[int(np.argmax(score(tuned, scene, game, cands, cfg.chunk_frames)))]
-            for v, a in picks.items():
-                ep = play(game, a)
-                success[v][row, r] = ep.success
-                executed[v].append(a.tolist())
-                if v == "refined" and not ep.success:
-                    observed.append(ep)
-                    tuned = refine(model, observed, cfg, seed=cfg.seed + 1000 * trial + r)
-    return {"game": game, "config": to_dict(cfg), **{f"success_{v}": success[v].tolist() for v in VARIANTS},
-            "actions": executed}
-
-
-def cumulative(success: np.ndarray) -> list[float]:
-    """``1 - prod_{i<=n} (1 - p_i)`` per round from ``[..., trials, rounds]`` successes (``p_i`` over trials)."""
-    p = success.mean(-2)
-    return (1 - np.cumprod(1 - p, axis=-1)).tolist()
+        trials.append(interactive_trial(
+            model, cfg.rounds, lambda: draw_candidates(E, cfg.candidates, rng),
+            lambda m, cands: score(m, scene, game, cands, cfg.chunk_frames), lambda k: int(rng.integers(k)), execute,
+            lambda observed, r: refine(model, observed, cfg, seed=cfg.seed + 1000 * trial + r)))
+    return {"game": game, "config": to_dict(cfg),
+            **{f"success_{v}": [[s for s, _ in t[v]] for t in trials] for v in VARIANTS},
+            "actions": {v: [a.tolist() for t in trials for _, a in t[v]] for v in VARIANTS}}
 
 
 def run(ckpt: str | os.PathLike, out_dir: str | os.PathLike, cfg: PlanConfig, progress: bool = True,

@@ -7,7 +7,7 @@ predicts all their rollouts in batches, and each scorer ranks them — the analy
 (``goal.py``), the rollout classifier applied to the predicted rollouts, and, as the baseline, a
 random order of the same valid candidates. Each ranking is submitted to the real simulator until the task
 is solved or ``MAX_TEST_ATTEMPTS`` valid attempts are used, as ``phyre.Evaluator`` counts them. With
-``refine``, the NFF is refined on the task's failed attempts and the rest re-ranked (``refined_orders``).
+``refine``, the NFF is refined on the task's failed attempts and the rest re-ranked (``planning.planners.refined_attempts``).
 
 One JSON file per task (written atomically) makes a run resumable and shardable: ``shard=(i, n)`` takes
 every n-th task from the i-th, and ``merge`` computes AUCCESS from whatever files exist.
@@ -25,8 +25,9 @@ import torch
 
 from ...config import config_diff
 from ...core.checkpoint import same_model
-from ...planning.protocol import MAX_TEST_ATTEMPTS, attempts_in_order, is_solved, logged
-from ...planning.rankers import best_first, refined_orders, spread_order  # noqa: F401 - plan.best_first etc.
+from ...planning.planners import ranked_attempts, refined_attempts, summarize
+from ...planning.protocol import MAX_TEST_ATTEMPTS, attempts_in_order
+from ...planning.rankers import best_first, spread_order  # noqa: F401 - plan.best_first, plan.spread_order
 from ...planning.records import RunRecords, parse_shard
 from .api import predict_states
 from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
@@ -59,7 +60,7 @@ class PlanConfig:
     # the paper; 1.0 since 2026-12-18 (docs/RESULTS.md, "spreading the ranking").
     spread: float = 1.0
     # refine the NFF on the task's failed attempts after each of the first ``refine`` failures and re-rank
-    # the rest (``refined_orders``; PHYRE's online setting, not in the paper); 0 = off
+    # the rest (``planners.refined_attempts``; PHYRE's online setting, not in the paper); 0 = off
     refine: int = 0
     refine_steps: int = RefineConfig.steps  # fine-tuning steps per refinement
     refine_lr: float = RefineConfig.lr
@@ -175,31 +176,34 @@ def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
     return attempts_in_order(statuses())
 
 
-def submit_refining(worker, handle: int, scene, nff, classifier, task_id: str, p: dict, scorer: str,
-                    first: np.ndarray, cfg: PlanConfig) -> tuple[list[int], list[float]]:
-    """Submits a scorer's ranking of ``p``'s valid candidates, refining the NFF on the failed attempts
-    (``cfg.refine`` times at most) and re-ranking the rest by that scorer on the refined model's rollouts.
-    Returns the attempts' statuses and each refinement's wall time (fine-tune and re-score)."""
-    idx, statuses, wall = p["index"], [], []
-    rcfg = cfg.refine_config()
+def refining_submitter(worker, handle: int, scene, nff, classifier, task_id: str, p: dict, cfg: PlanConfig,
+                       wall: dict[str, list[float]]):
+    """``planners.ranked_attempts``'s ``refining(scorer, first)`` for one task: submits a scorer's ranking of
+    ``p``'s valid candidates, refining the NFF on the failed attempts (``cfg.refine`` times at most) and
+    re-ranking the rest by that scorer on the refined model's rollouts. Each refinement's wall time
+    (fine-tune and re-score) goes to ``wall[scorer]``."""
+    idx, rcfg = p["index"], cfg.refine_config()
 
     def attempt(c: int):
         seen = observed_shard(worker, handle, task_id, scene.actions[idx[c]], FRAMES)
-        statuses.append(int(seen.statuses[0]))
-        return None if is_solved(statuses[-1]) else seen
+        return int(seen.statuses[0]), seen
 
-    def rescore(observed, r):
-        t0 = time.perf_counter()
-        q = predicted_scores(refine(nff, observed, rcfg, seed=r), classifier if scorer == "classifier" else None,
-                             scene, task_id, cfg.batch, cfg.analytic, cfg.touch_window, cfg.touch_tolerance_px)
-        if not np.array_equal(q["index"], idx):
-            raise RuntimeError(f"task {task_id}: candidate validity changed between two placements")
-        wall.append(time.perf_counter() - t0)
-        return q[f"score_{scorer}"], outcome_summary(q["gap"])
+    def refining(scorer: str, first: np.ndarray) -> list[int]:
+        times = wall.setdefault(scorer, [])
 
-    *_, order = refined_orders(first, attempt, rescore, cfg.refine, cfg.spread)
-    rest = [] if is_solved(statuses[-1]) else submit(worker, handle, 0, scene.actions[idx[order[len(statuses):]]])
-    return (statuses + rest)[:MAX_TEST_ATTEMPTS], wall
+        def rescore(observed, r):
+            t0 = time.perf_counter()
+            q = predicted_scores(refine(nff, observed, rcfg, seed=r), classifier if scorer == "classifier" else None,
+                                 scene, task_id, cfg.batch, cfg.analytic, cfg.touch_window, cfg.touch_tolerance_px)
+            if not np.array_equal(q["index"], idx):
+                raise RuntimeError(f"task {task_id}: candidate validity changed between two placements")
+            times.append(time.perf_counter() - t0)
+            return q[f"score_{scorer}"], outcome_summary(q["gap"])
+
+        return refined_attempts(first, attempt, rescore, lambda order: submit(worker, handle, 0, scene.actions[idx[order]]),
+                                cfg.refine, cfg.spread)
+
+    return refining
 
 
 def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: PlanConfig) -> dict:
@@ -213,16 +217,12 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     idx, nonfinite = p["index"], int((~p["finite"]).sum())
     scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
     t_score = time.perf_counter() - t0 - t_place
-    summary = outcome_summary(p["gap"])
-    attempts = {"random": submit(worker, handle, 0, scene.actions[idx[random_order(cfg.seed, task_id, len(idx))]])}
-    refine_wall = {}
-    for name, s in scores.items():
-        first = spread_order(s, summary, cfg.spread)
-        if cfg.refine and len(idx):
-            attempts[name], refine_wall[name] = submit_refining(worker, handle, scene, nff, classifier, task_id, p,
-                                                                name, first, cfg)
-        else:
-            attempts[name] = submit(worker, handle, 0, scene.actions[idx[first]])
+    refine_wall: dict[str, list[float]] = {}
+    refining = refining_submitter(worker, handle, scene, nff, classifier, task_id, p, cfg, refine_wall) \
+        if cfg.refine else None
+    attempts = ranked_attempts(scores, outcome_summary(p["gap"]),
+                               lambda order: submit(worker, handle, 0, scene.actions[idx[order]]),
+                               random_order(cfg.seed, task_id, len(idx)), cfg.spread, refining)
     return {"task": task_id, "candidates": int(len(scene.actions)), "valid": int(len(idx)), "attempts": attempts,
             "nonfinite_rollouts": nonfinite, **({"refine_wall_s": refine_wall} if cfg.refine else {}),
             "top_scores": {k: [float(x) for x in np.sort(v)[::-1][:5]] for k, v in scores.items()},
@@ -281,13 +281,11 @@ def merge(out_dir: str | os.PathLike, worker=None) -> dict:
     rec.require(tasks)
     done = [rec.read(t, "attempts") for t in tasks]
     res: dict = {"tasks": len(tasks), "config": plan["config"], "models": plan.get("models", {})}
-    for name in done[0]["attempts"]:
-        logs = [r["attempts"][name] for r in done]
-        ev = logged(tasks, logs)
-        log_i = [k for k, log in enumerate(logs) for _ in log]
-        log_s = [s for log in logs for s in log]
-        res[name] = {"auccess": 100 * ev.get_auccess(), "solved_at_100": 100 * ev.solved_within(MAX_TEST_ATTEMPTS),
-                     "solved_at_1": 100 * ev.solved_within(1), "attempts_per_task": ev.attempts_per_task()}
+    logs = {name: [r["attempts"][name] for r in done] for name in done[0]["attempts"]}
+    res.update(summarize(tasks, logs))
+    for name, per_task in logs.items():
+        log_i = [k for k, log in enumerate(per_task) for _ in log]
+        log_s = [s for log in per_task for s in log]
         if worker is not None:
             res[name]["auccess_phyre"] = 100 * worker.evaluator_auccess(tasks, np.array(log_i), np.array(log_s))
     res["valid_candidates_mean"] = float(np.mean([r["valid"] for r in done]))

@@ -4,9 +4,9 @@ Every failed attempt the real simulator runs shows the agent the true rollout of
 task: how the task's unseen objects really move. ``observed_shard`` turns such a rollout into a one-rollout
 ``Shard``; ``refine`` fine-tunes a copy of the NFF on the task's failed rollouts so far with the one
 trainer (``core.fit``), on the same 1-frame segments and loss it was trained with; the planner
-(``plan.refined_orders``) then re-scores the candidates it has not tried. PHYRE's evaluation allows this
-(its "-O" online agents update on test attempts); the NFF paper does it for I-PHYRE (Table A5), not for
-PHYRE.
+(``planning.planners.refined_attempts``) then re-scores the candidates it has not tried. PHYRE's
+evaluation allows this (its "-O" online agents update on test attempts); the NFF paper does it for I-PHYRE
+(Table A5), not for PHYRE.
 """
 from __future__ import annotations
 
