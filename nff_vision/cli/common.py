@@ -95,6 +95,18 @@ def config_option(a: argparse.Namespace, cls: type, section: str):
     return apply_overrides(cfg, flags + [s[len(section) + 1:] for s in a.set], where=section)
 
 
+def add_generate_parser(verbs, help: str, out: str, what: str,
+                        func: Callable[[argparse.Namespace], None]) -> argparse.ArgumentParser:
+    """The ``generate`` verb of a domain whose data are the four splits train/val/within/cross: output
+    directory, which splits, and whether to replace existing files; the domain adds its own options."""
+    g = verbs.add_parser("generate", help=help)
+    g.add_argument("--out", default=out, help=f"output directory (default {out})")
+    g.add_argument("--splits", default="train,val,within,cross", help=f"comma-separated splits to {what} (default all four)")
+    g.add_argument("--overwrite", action="store_true", help="replace existing split files instead of keeping them")
+    g.set_defaults(func=func)
+    return g
+
+
 def add_train_parser(verbs, help: str, data: str, out: str, config: str, example: str,
                      func: Callable[[argparse.Namespace], None], name: str = "train",
                      data_help: str = "dataset directory") -> argparse.ArgumentParser:

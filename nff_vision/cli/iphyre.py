@@ -4,8 +4,8 @@ from __future__ import annotations
 import argparse
 
 from .bench import add_domain_verb as add_bench_verb
-from .common import (add_config_options, add_device_option, add_integrator_option, add_train_parser, config_option,
-                     device_option, integrator_option, report, run_train, shipped)
+from .common import (add_config_options, add_device_option, add_generate_parser, add_integrator_option, add_train_parser,
+                     config_option, device_option, integrator_option, report, run_train, shipped)
 
 
 PLAN_HELP = {  # nff iphyre plan's settings (domains.iphyre.plan.PlanConfig)
@@ -32,13 +32,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
 
-    g = v.add_parser("generate", help="play random elimination sequences: train/val/within/cross splits")
-    g.add_argument("--out", default="data/generated/iphyre", help="output directory (default data/generated/iphyre)")
-    g.add_argument("--splits", default="train,val,within,cross",
-                   help="comma-separated splits to play (default all four)")
+    g = add_generate_parser(v, "play random elimination sequences: train/val/within/cross splits",
+                            "data/generated/iphyre", "play", _generate)
     g.add_argument("--seed", type=int, default=0, help="seed of the random elimination sequences (default 0)")
-    g.add_argument("--overwrite", action="store_true", help="replace existing split files instead of keeping them")
-    g.set_defaults(func=_generate)
 
     add_train_parser(v, "train the I-PHYRE NFF", "data/generated/iphyre", "runs/iphyre", "models/iphyre/config.json",
                      "train.epochs=10", _train)

@@ -5,8 +5,8 @@ import argparse
 from pathlib import Path
 
 from .bench import add_domain_verb as add_bench_verb
-from .common import (add_device_option, add_integrator_option, add_train_parser, device_option, integrator_option,
-                     report, run_train, shipped)
+from .common import (add_device_option, add_generate_parser, add_integrator_option, add_train_parser, device_option,
+                     integrator_option, report, run_train, shipped)
 
 
 NAME, HELP = "nbody", "N-body gravitational systems (REBOUND)"
@@ -16,14 +16,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(NAME, help=HELP)
     v = p.add_subparsers(dest="verb", required=True)
 
-    g = v.add_parser("generate", help="simulate the train/val/within/cross splits with REBOUND")
-    g.add_argument("--out", default="data/nbody", help="output directory (default data/nbody)")
-    g.add_argument("--splits", default="train,val,within,cross",
-                   help="comma-separated splits to simulate (default all four)")
+    g = add_generate_parser(v, "simulate the train/val/within/cross splits with REBOUND", "data/nbody", "simulate",
+                            _generate)
     g.add_argument("--scale", type=float, default=1.0, help="multiply every case's count (1.0 = paper)")
     g.add_argument("--workers", type=int, default=2, help="simulation processes (default 2)")
-    g.add_argument("--overwrite", action="store_true", help="replace existing split files instead of keeping them")
-    g.set_defaults(func=_generate)
 
     im = v.add_parser("import", help="convert a plain .npz of positions into the N-body trajectory format")
     im.add_argument("--npz", required=True,

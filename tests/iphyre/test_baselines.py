@@ -12,8 +12,9 @@ from nff_vision.core.train import TrainConfig
 from nff_vision.domains.iphyre import compare
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, train
-from nff_vision.domains.iphyre.data import load_trajectories, save, stack
-from nff_vision.domains.iphyre.simulate import play
+from nff_vision.domains.iphyre.data import load_trajectories
+
+from .plays import support_splits
 
 SMALL = {"hidden": 32, "layers": 2}
 NAMES = tuple(compare.BASELINES)
@@ -28,12 +29,7 @@ def baseline(name):
 @pytest.fixture(scope="module")
 def support_data(tmp_path_factory):
     """Real plays of ``support``: 8 to train on, 4 held out (both blocks removed at random times)."""
-    rng = np.random.default_rng(5)
-    eps = [play("support", np.round(rng.uniform(0.2, 3.0, 2), 1)) for _ in range(12)]
-    d = tmp_path_factory.mktemp("iphyre_support_baselines")
-    save(d / "train.npz", stack(eps[:8]))
-    save(d / "within.npz", stack(eps[8:]))
-    return d
+    return support_splits(tmp_path_factory.mktemp("iphyre_support_baselines"), seed=5, n_train=8, n_within=4)
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -11,9 +11,11 @@ from nff_vision.config import from_dict
 from nff_vision.core.registry import create_model
 from nff_vision.domains.iphyre import plan as P
 from nff_vision.domains.iphyre.api import ExperimentConfig, evaluate, rollout, train
-from nff_vision.domains.iphyre.data import save, stack, to_trajectories
+from nff_vision.domains.iphyre.data import stack, to_trajectories
 from nff_vision.domains.iphyre.simulate import play
 from nff_vision.core.train import TrainConfig
+
+from .plays import support_splits
 
 SMALL = {"hidden": 64, "integrator": {"method": "euler", "step_size": 0.02, "tol": 1e-5}}
 
@@ -21,12 +23,7 @@ SMALL = {"hidden": 64, "integrator": {"method": "euler", "step_size": 0.02, "tol
 @pytest.fixture(scope="module")
 def support_data(tmp_path_factory):
     """Real plays of ``support``: 12 to train on, 4 held out (both blocks removed at random times)."""
-    rng = np.random.default_rng(3)
-    eps = [play("support", np.round(rng.uniform(0.2, 3.0, 2), 1)) for _ in range(16)]
-    d = tmp_path_factory.mktemp("iphyre_support")
-    save(d / "train.npz", stack(eps[:12]))
-    save(d / "within.npz", stack(eps[12:]))
-    return d
+    return support_splits(tmp_path_factory.mktemp("iphyre_support"), seed=3, n_train=12, n_within=4)
 
 
 @pytest.fixture(scope="module")
