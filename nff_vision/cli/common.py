@@ -33,8 +33,9 @@ def report(results: dict[str, dict[str, Any]], json_path: str | None, keys: tupl
 
 def add_integrator_option(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--integrator", default=None, metavar="METHOD[:STEP]",
-                   help=f"test-time integrator of {what}, replacing the checkpoint's (e.g. verlet:0.05, or "
-                        "adaptive:1e-6 for dopri5 at that tolerance)")
+                   help=f"test-time integrator of {what}, replacing the checkpoint's (e.g. verlet:0.05, "
+                        "adaptive:1e-6 for dopri5 at that tolerance, or adaptive:1e-6:own for a step size of "
+                        "each trajectory's own)")
 
 
 def integrator_option(a: argparse.Namespace):

@@ -111,9 +111,25 @@ class LearnedSimulator(Simulator):
                 return q1, qd1
 
         cfg = self.integrator
+        func_of = None
+        if cfg.method == "adaptive" and cfg.norm == "own":
+            if getattr(self.force, "uses_time", False):
+                raise ValueError("integrator norm 'own' (a step size per batch member) needs a force that does not "
+                                 "depend on time; this one does (use norm 'each')")
+
+            def func_of(idx: torch.Tensor):
+                sub = member_context(ctx, idx, q0.shape[0])
+                return lambda t, y: (y[1], self.acceleration(y[0], y[1], sub, t))
+
         (q, qd), self.last_nfe = odeint(field, (q0, qd0), times, cfg.method, cfg.step_size, cfg.tol, cfg.norm,
-                                        project)
+                                        project, func_of)
         return q.transpose(0, 1), qd.transpose(0, 1)  # [B, T, N, D]
+
+
+def member_context(ctx: dict[str, torch.Tensor], idx: torch.Tensor, batch: int) -> dict[str, torch.Tensor]:
+    """The context of the batch members ``idx`` ``[A]``: every tensor whose first dim is the batch (``batch``)
+    indexed by them, anything else as it is."""
+    return {k: v[idx] if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == batch else v for k, v in ctx.items()}
 
 
 class DiscreteSimulator(Simulator):

@@ -114,3 +114,43 @@ def test_the_each_norm_holds_every_batch_member_to_the_tolerance():
         IntegratorConfig.parse("verlet:0.1:each")
     with pytest.raises(ValueError, match="unknown error norm 'max'"):
         IntegratorConfig("adaptive", tol=1e-6, norm="max")
+
+
+def stiff_batch():
+    """50 slow oscillators (omega 1) and one fast one (omega 20): ``(field_of, x0, v0, omega)``."""
+    omega = torch.ones(51, 1, dtype=torch.float64)
+    omega[-1] = 20.0
+
+    def field_of(idx):
+        w = omega[idx]
+        return lambda t, y: (y[1], -w ** 2 * y[0])
+
+    return field_of, torch.ones(51, 1, dtype=torch.float64), torch.zeros(51, 1, dtype=torch.float64), omega
+
+
+def test_own_steps_hold_every_member_to_the_tolerance_at_a_fraction_of_the_shared_steps_cost():
+    """With a step size per member the fast oscillator no longer sets the slow ones' steps: every member
+    still meets the tolerance (like ``each``), for far fewer evaluations per member."""
+    field_of, x0, v0, omega = stiff_batch()
+    t = torch.linspace(0.0, 2.0, 21, dtype=torch.float64)  # outputs between steps come from the dense output
+    exact = torch.cos(omega[:, 0] * t[:, None])  # [T, 51]
+    (x, _), nfe = odeint(None, (x0, v0), t, "adaptive", tol=1e-7, norm="own", func_of=field_of)
+    (_, _), nfe_each = odeint(field_of(torch.arange(51)), (x0, v0), t, "adaptive", tol=1e-7, norm="each")
+    assert float((x[..., 0] - exact).abs().max()) < 1e-5
+    assert nfe < nfe_each / 5, (nfe, nfe_each)
+    # backward from the end returns to the start
+    (xb, vb), _ = odeint(None, (x[-1], torch.stack([-omega[:, 0] * torch.sin(omega[:, 0] * 2.0)], -1)), t.flip(0),
+                         "adaptive", tol=1e-9, norm="own", func_of=field_of)
+    assert float((xb[-1] - x0).abs().max()) < 1e-4 and float(vb[-1].abs().max()) < 1e-3
+
+
+def test_own_steps_need_the_field_of_a_subset_and_leave_a_diverged_member_alone():
+    field_of, x0, v0, _ = stiff_batch()
+    t = torch.linspace(0.0, 1.0, 3, dtype=torch.float64)
+    with pytest.raises(ValueError, match="norm 'own'.*needs func_of"):
+        odeint(field_of(torch.arange(51)), (x0, v0), t, "adaptive", norm="own")
+    x0 = x0.clone()
+    x0[3] = float("nan")  # one member diverged: it stays NaN, the others are integrated as before
+    (x, _), _ = odeint(None, (x0, v0), t, "adaptive", tol=1e-7, norm="own", func_of=field_of)
+    assert torch.isnan(x[:, 3]).all() and torch.isfinite(x[:, :3]).all()
+    assert IntegratorConfig.parse("adaptive:1e-6:own") == IntegratorConfig("adaptive", tol=1e-6, norm="own")

@@ -183,3 +183,17 @@ def test_mixed_force_splits_the_pairs_between_two_laws():
     torch.testing.assert_close(split, learned(q, qd, prepared))
     with pytest.raises(ValueError, match="must not need prepare"):
         MixedForce(newton, learned, central_pairs)
+
+
+def test_exact_force_with_a_step_size_per_trajectory_reproduces_rebound(nbody_data):
+    """The adaptive integrator with every trajectory on its own steps (norm ``own``; the simulator hands it
+    the force of a subset of trajectories) integrates the exact law as REBOUND does, close encounters
+    included, and each trajectory's rollout is the one it gets alone."""
+    traj = load_trajectories(nbody_data / "train.npz", dtype=torch.float64)
+    sim = LearnedSimulator(NewtonForce(), 3, IntegratorConfig("adaptive", tol=1e-9, norm="own"))
+    with torch.no_grad():
+        q, _ = sim.simulate(traj)
+        alone, _ = sim.simulate(traj.select(torch.tensor([5])))
+    rmse = trajectory_metrics(q, traj.q, traj.valid, traj.length)["rmse"]
+    assert rmse.max() < 1e-4, float(rmse.max())
+    assert torch.allclose(q[5:6], alone, atol=1e-9)
