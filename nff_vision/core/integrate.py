@@ -214,9 +214,9 @@ def odeint(
     return tuple(torch.stack(o) for o in out), counted.nfe
 
 
-# Dormand-Prince 5(4) (the tableau of dopri5): nodes, stages, 5th-order weights (also the 7th stage's row,
-# so the last stage of an accepted step is the first of the next) and their difference from the 4th-order ones
-DP_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
+# Dormand-Prince 5(4) (the tableau of dopri5; the field is autonomous here, so the nodes are not needed): stages,
+# 5th-order weights (also the 7th stage's row, so the last stage of an accepted step is the first of the next)
+# and their difference from the 4th-order ones
 DP_A = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
         (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
         (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
