@@ -30,7 +30,8 @@ def test_ranked_attempts_submit_random_first_then_each_scorer_best_first():
     scores = {"good": np.array([0.1, 0.2, 0.9, 0.3]), "bad": np.array([0.9, 0.8, 0.0, 0.7])}
     out = ranked_attempts(scores, np.eye(4), submitter(status, log), np.array([3, 1, 0, 2]), spread=0.0)
     assert list(out) == ["random", "good", "bad"]
-    assert out == {"random": [FAILED, FAILED, FAILED, SOLVED], "good": [SOLVED], "bad": [FAILED, FAILED, FAILED, SOLVED]}
+    assert out == {"random": [FAILED, FAILED, FAILED, SOLVED], "good": [SOLVED],
+                   "bad": [FAILED, FAILED, FAILED, SOLVED]}
     assert log == [[3, 1, 0, 2], [2, 3, 1, 0], [0, 1, 3, 2]]
 
 

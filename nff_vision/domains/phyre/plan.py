@@ -7,7 +7,8 @@ predicts all their rollouts in batches, and each scorer ranks them — the analy
 (``goal.py``), the rollout classifier applied to the predicted rollouts, and, as the baseline, a
 random order of the same valid candidates. Each ranking is submitted to the real simulator until the task
 is solved or ``MAX_TEST_ATTEMPTS`` valid attempts are used, as ``phyre.Evaluator`` counts them. With
-``refine``, the NFF is refined on the task's failed attempts and the rest re-ranked (``planning.planners.refined_attempts``).
+``refine``, the NFF is refined on the task's failed attempts and the rest re-ranked
+(``planning.planners.refined_attempts``).
 
 One JSON file per task (written atomically) makes a run resumable and shardable: ``shard=(i, n)`` takes
 every n-th task from the i-th, and ``merge`` computes AUCCESS from whatever files exist.
@@ -200,8 +201,10 @@ def refining_submitter(worker, handle: int, scene, nff, classifier, task_id: str
             times.append(time.perf_counter() - t0)
             return q[f"score_{scorer}"], outcome_summary(q["gap"])
 
-        return refined_attempts(first, attempt, rescore, lambda order: submit(worker, handle, 0, scene.actions[idx[order]]),
-                                cfg.refine, cfg.spread)
+        def rest(order: np.ndarray) -> list[int]:
+            return submit(worker, handle, 0, scene.actions[idx[order]])
+
+        return refined_attempts(first, attempt, rescore, rest, cfg.refine, cfg.spread)
 
     return refining
 
