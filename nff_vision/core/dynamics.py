@@ -53,6 +53,9 @@ class LearnedSimulator(Simulator):
             force model returns accelerations, as the baselines SEGNO and GraphODE do).
     """
 
+    # whether every context tensor of a batch member lies on dim 0 (``member_context``), as per-member steps need
+    splits_by_member = True
+
     def __init__(self, force: nn.Module, dims: int, integrator: IntegratorConfig, mass: str = "explicit"):
         super().__init__()
         if mass not in ("explicit", "learned", "none"):
@@ -113,9 +116,10 @@ class LearnedSimulator(Simulator):
         cfg = self.integrator
         func_of = None
         if cfg.method == "adaptive" and cfg.norm == "own":
-            if getattr(self.force, "uses_time", False):
-                raise ValueError("integrator norm 'own' (a step size per batch member) needs a force that does not "
-                                 "depend on time; this one does (use norm 'each')")
+            if getattr(self.force, "uses_time", False) or not self.splits_by_member:
+                raise ValueError(f"integrator norm 'own' (a step size per batch member) needs a force that does not "
+                                 f"depend on time and a context split by batch member; {type(self).__name__} has "
+                                 "not (use norm 'each')")
 
             def func_of(idx: torch.Tensor):
                 sub = member_context(ctx, idx, q0.shape[0])

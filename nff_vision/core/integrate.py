@@ -43,10 +43,14 @@ METHODS = (*FIXED_GRID, *SECOND_ORDER, "adaptive")
 NORMS = ("all", "each", "own")
 
 
+def member_rms(x: torch.Tensor) -> torch.Tensor:
+    """``[B]`` the RMS of each batch member (dim 0) of ``x``."""
+    return x.reshape(x.shape[0], -1).pow(2).mean(1).sqrt()
+
+
 def worst_member_rms(state: State) -> torch.Tensor:
     """The largest RMS of any batch member (dim 0) in any tensor of ``state``: the ``each`` error norm."""
-    return torch.stack([y.reshape(y.shape[0], -1).pow(2).mean(1).sqrt().max() if y.dim() else y.abs()
-                        for y in state]).max()
+    return torch.stack([member_rms(y).max() if y.dim() else y.abs() for y in state]).max()
 
 
 @dataclasses.dataclass
@@ -230,11 +234,6 @@ DP_MID = (6025192743 / 30085553152 / 2, 0.0, 51252292925 / 65400821598 / 2, -269
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0  # the step controller's, as torchdiffeq's dopri5
 
 
-def member_rms(x: torch.Tensor) -> torch.Tensor:
-    """``[B]`` the RMS of each batch member (dim 0) of ``x``."""
-    return x.reshape(x.shape[0], -1).pow(2).mean(1).sqrt()
-
-
 def member_norm(state: State) -> torch.Tensor:
     """``[B]`` each member's largest RMS over the tensors of ``state``."""
     return torch.stack([member_rms(y) for y in state]).amax(0)
@@ -303,8 +302,9 @@ def odeint_own_steps(func_of: Callable[[torch.Tensor], VectorField], y0: Sequenc
     times = t.double()
     direction = 1.0 if float(times[1] - times[0]) > 0 else -1.0
     every = torch.arange(B, device=y[0].device)
-    k1 = func_of(every)(t[0], y)
-    h = initial_step(func_of(every), t[0], y, k1, tol, direction)
+    whole = func_of(every)
+    k1 = whole(t[0], y)
+    h = initial_step(whole, t[0], y, k1, tol, direction)
     evals = 2 * B
     now = torch.full((B,), float(times[0]), dtype=torch.float64, device=y[0].device)
     nxt = torch.ones(B, dtype=torch.long, device=y[0].device)  # each member's next output time

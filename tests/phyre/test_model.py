@@ -188,3 +188,16 @@ def test_the_real_simulator_barely_overlaps_objects_by_the_models_contact_geomet
     assert depth["real"].shape == depth["predicted"].shape == (12,)
     assert float(np.median(depth["real"])) < 2.0
     assert float(np.median(depth["predicted"])) > 3 * max(float(np.median(depth["real"])), 1.0)
+
+
+def test_per_member_steps_are_refused_by_name_for_the_vision_nff():
+    """The vision NFF's context indexes movable objects over the whole batch, so it cannot be cut per rollout:
+    the adaptive norm 'own' is refused instead of integrating the wrong objects."""
+    from nff_vision.core.integrate import IntegratorConfig
+
+    from .scenes import GRAY, scene
+
+    model, q0, ctx = scene([(10.0, GRAY, 100.0, 150.0)], project=False)
+    model.integrator = IntegratorConfig("adaptive", tol=1e-6, norm="own")
+    with pytest.raises(ValueError, match="norm 'own'.*PhyreSimulator"):
+        model.rollout(q0, torch.zeros_like(q0), ctx, torch.tensor([0.0, 0.1]))

@@ -398,6 +398,8 @@ class PhyreForce(nn.Module):
 class PhyreSimulator(LearnedSimulator):
     """``LearnedSimulator`` whose context is completed from the attached mask bank before each rollout."""
 
+    splits_by_member = False  # the context lists movable objects and queries by flat index over the batch
+
     def attach(self, bank: MaskBank) -> "PhyreSimulator":
         self.force.bank = bank
         return self

@@ -178,11 +178,12 @@ def submit(worker, handle: int, index: int, actions: np.ndarray) -> list[int]:
 
 
 def refining_submitter(worker, handle: int, scene, nff, classifier, task_id: str, p: dict, cfg: PlanConfig,
-                       wall: dict[str, list[float]]):
+                       submit_order, wall: dict[str, list[float]]):
     """``planners.ranked_attempts``'s ``refining(scorer, first)`` for one task: submits a scorer's ranking of
     ``p``'s valid candidates, refining the NFF on the failed attempts (``cfg.refine`` times at most) and
-    re-ranking the rest by that scorer on the refined model's rollouts. Each refinement's wall time
-    (fine-tune and re-score) goes to ``wall[scorer]``."""
+    re-ranking the rest by that scorer on the refined model's rollouts; the rest of the last order goes to
+    ``submit_order`` (positions among ``p``'s candidates). Each refinement's wall time (fine-tune and
+    re-score) goes to ``wall[scorer]``."""
     idx, rcfg = p["index"], cfg.refine_config()
 
     def attempt(c: int):
@@ -201,10 +202,7 @@ def refining_submitter(worker, handle: int, scene, nff, classifier, task_id: str
             times.append(time.perf_counter() - t0)
             return q[f"score_{scorer}"], outcome_summary(q["gap"])
 
-        def rest(order: np.ndarray) -> list[int]:
-            return submit(worker, handle, 0, scene.actions[idx[order]])
-
-        return refined_attempts(first, attempt, rescore, rest, cfg.refine, cfg.spread)
+        return refined_attempts(first, attempt, rescore, submit_order, cfg.refine, cfg.spread)
 
     return refining
 
@@ -220,11 +218,14 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     idx, nonfinite = p["index"], int((~p["finite"]).sum())
     scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
     t_score = time.perf_counter() - t0 - t_place
+
+    def submit_order(order: np.ndarray) -> list[int]:  # positions among the valid candidates
+        return submit(worker, handle, 0, scene.actions[idx[order]])
+
     refine_wall: dict[str, list[float]] = {}
-    refining = refining_submitter(worker, handle, scene, nff, classifier, task_id, p, cfg, refine_wall) \
-        if cfg.refine else None
-    attempts = ranked_attempts(scores, outcome_summary(p["gap"]),
-                               lambda order: submit(worker, handle, 0, scene.actions[idx[order]]),
+    refining = refining_submitter(worker, handle, scene, nff, classifier, task_id, p, cfg, submit_order,
+                                  refine_wall) if cfg.refine else None
+    attempts = ranked_attempts(scores, outcome_summary(p["gap"]), submit_order,
                                random_order(cfg.seed, task_id, len(idx)), cfg.spread, refining)
     return {"task": task_id, "candidates": int(len(scene.actions)), "valid": int(len(idx)), "attempts": attempts,
             "nonfinite_rollouts": nonfinite, **({"refine_wall_s": refine_wall} if cfg.refine else {}),
