@@ -76,9 +76,10 @@ def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], level: int
     return sha256_file(path)
 
 
-def read_npz(path: str | os.PathLike, fields: tuple[str, ...] = (), sha256: str | None = None) -> dict[str, np.ndarray]:
-    """Reads a whole ``.npz``; ``DataFileError`` naming the file if it is missing, unreadable, fails its
-    checksum or lacks one of ``fields``."""
+def read_npz(path: str | os.PathLike, fields: tuple[str, ...] = (), sha256: str | None = None,
+             skip: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """Reads a whole ``.npz`` but the arrays named in ``skip`` (never decompressed); ``DataFileError`` naming
+    the file if it is missing, unreadable, fails its checksum or lacks one of ``fields``."""
     path = Path(path)
     if not path.is_file():
         raise DataFileError(f"{path}: no such file")
@@ -86,10 +87,10 @@ def read_npz(path: str | os.PathLike, fields: tuple[str, ...] = (), sha256: str 
         raise DataFileError(f"{path}: checksum mismatch (file is corrupt or was changed); regenerate it")
     try:
         with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+            arrays = {k: z[k] for k in z.files if k not in skip}
     except Exception as e:  # noqa: BLE001 - any read failure means a corrupt file
         raise DataFileError(f"{path}: not a readable .npz file ({type(e).__name__}: {e})") from e
-    missing = [f for f in fields if f not in arrays]
+    missing = [f for f in fields if f not in arrays and f not in skip]
     if missing:
         raise DataFileError(f"{path}: missing field(s) {missing}")
     return arrays

@@ -19,7 +19,7 @@ import torch
 from ..config import to_dict
 from ..io import read_json, write_json
 from .checkpoint import read_checkpoint
-from .data import Trajectories, segments
+from .data import Trajectories, Windows
 from .parallel import average_gradients, is_main, launch, rank_world
 from .train import LossFn, TrainConfig, segment_loss
 
@@ -32,7 +32,7 @@ def seconds_per_step(model: torch.nn.Module, train: Trajectories, cfg: TrainConf
     gradients averaged over ranks.
     """
     model = copy.deepcopy(model)
-    segs = segments(train, cfg.segment, cfg.segment_stride)
+    segs = Windows(train, cfg.segment, cfg.segment_stride)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     gen = torch.Generator().manual_seed(0)
     rank, world = rank_world()
@@ -82,7 +82,7 @@ def budget_config(run_dir: str | Path, model: torch.nn.Module, train: Trajectori
                              "or use another run directory")
         return TrainConfig(**b["train_config"]), b["timed_epoch_s"]
     s = seconds_per_step(model, train, cfg, loss_fn=loss_fn)
-    epoch_s = s * math.ceil(len(segments(train, cfg.segment, cfg.segment_stride)) / cfg.batch_size)
+    epoch_s = s * math.ceil(len(Windows(train, cfg.segment, cfg.segment_stride)) / cfg.batch_size)
     epochs = max(1, int(minutes * 60 / epoch_s))
     if max_epochs is not None:
         epochs = min(epochs, max_epochs)

@@ -1,7 +1,9 @@
 """Trajectories in generalised coordinates, and the training segments cut from them."""
 from __future__ import annotations
 
+import copy
 import dataclasses
+from collections.abc import Mapping
 
 import torch
 
@@ -87,27 +89,76 @@ class Trajectories:
         return self.q[:, :1] + self.times()[None, :, None, None] * self.qd[:, :1]
 
 
-def segments(traj: Trajectories, frames: int, stride: int = 1) -> Trajectories:
-    """Every window of ``frames`` consecutive valid frames (starts ``stride`` apart), as trajectories.
+class Windows:
+    """Every window of ``frames`` consecutive valid frames of ``traj`` (starts ``stride`` apart), cut lazily.
 
-    A trajectory of length L gives ``(L - frames) // stride + 1`` windows; ctx is repeated per window, except
-    ``ctx['t0']`` (the time of frame 0, where a domain keeps one), which moves to each window's start.
+    A trajectory of length L gives ``(L - frames) // stride + 1`` windows. Only each window's trajectory and
+    first frame are stored; ``select`` gathers the frames of the windows it is asked for, so an epoch over a
+    large dataset costs the trajectories' memory, not the windows' (which overlap). ``ctx`` reads per window
+    (``ctx['t0']``, the time of frame 0 where a domain keeps one, moves to each window's start).
     """
-    if frames < 2:
-        raise ValueError(f"a training segment needs at least 2 frames, got {frames}")
-    if stride < 1:
-        raise ValueError(f"segment stride must be >= 1 frame, got {stride}")
-    S, T = traj.q.shape[:2]
-    if T < frames:
-        raise ValueError(f"trajectories have {T} frames, fewer than the segment length {frames}")
-    starts = torch.arange(0, T - frames + 1, stride, device=traj.q.device)  # [K]
-    keep = starts[None, :] + frames <= traj.length[:, None]  # [S, K]
-    s_idx, k_idx = keep.nonzero(as_tuple=True)
-    t_idx = starts[k_idx][:, None] + torch.arange(frames, device=traj.q.device)  # [W, frames]
-    q = traj.q[s_idx[:, None], t_idx]  # [W, frames, N, D]
-    qd = traj.qd[s_idx[:, None], t_idx]
-    length = torch.full((len(s_idx),), frames, dtype=traj.length.dtype, device=traj.q.device)
-    ctx = {k: v[s_idx] for k, v in traj.ctx.items()}
-    if "t0" in ctx:  # the time of each window's first frame, for models whose forces depend on absolute time
-        ctx["t0"] = ctx["t0"] + starts[k_idx].to(ctx["t0"].dtype) * traj.dt
-    return Trajectories(q, qd, length, traj.valid[s_idx], traj.dt, ctx)
+
+    def __init__(self, traj: Trajectories, frames: int, stride: int = 1):
+        if frames < 2:
+            raise ValueError(f"a training segment needs at least 2 frames, got {frames}")
+        if stride < 1:
+            raise ValueError(f"segment stride must be >= 1 frame, got {stride}")
+        T = traj.n_frames
+        if T < frames:
+            raise ValueError(f"trajectories have {T} frames, fewer than the segment length {frames}")
+        starts = torch.arange(0, T - frames + 1, stride, device=traj.q.device)  # [K]
+        keep = starts[None, :] + frames <= traj.length[:, None]  # [S, K]
+        source, k_idx = keep.nonzero(as_tuple=True)
+        self.traj, self.frames = traj, frames
+        self.source = source  # [W] the trajectory of each window
+        self.start = starts[k_idx]  # [W] its first frame
+        self.ctx = WindowContext(self)
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def select(self, idx: torch.Tensor | slice) -> Trajectories:
+        """The windows ``idx`` as ``[B, frames, N, D]`` trajectories."""
+        src, start = self.source[idx], self.start[idx]
+        t_idx = start[:, None] + torch.arange(self.frames, device=start.device)  # [B, frames]
+        tr = self.traj
+        length = torch.full((len(src),), self.frames, dtype=tr.length.dtype, device=tr.q.device)
+        ctx = {k: self.ctx.field(k, src, start) for k in tr.ctx}
+        return Trajectories(tr.q[src[:, None], t_idx], tr.qd[src[:, None], t_idx], length, tr.valid[src],
+                            tr.dt, ctx)
+
+    def to(self, device: torch.device | str) -> "Windows":
+        out = copy.copy(self)
+        out.traj, out.source, out.start = self.traj.to(device), self.source.to(device), self.start.to(device)
+        out.ctx = WindowContext(out)
+        return out
+
+
+class WindowContext(Mapping):
+    """``Windows.ctx``: each context field of the trajectories, read per window when asked for."""
+
+    def __init__(self, windows: Windows):
+        self.windows = windows
+
+    def field(self, key: str, source: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+        tr = self.windows.traj
+        v = tr.ctx[key][source]
+        if key == "t0":  # the time of each window's first frame, for forces that depend on absolute time
+            v = v + start.to(v.dtype) * tr.dt
+        return v
+
+    def __getitem__(self, key: str) -> torch.Tensor:
+        return self.field(key, self.windows.source, self.windows.start)
+
+    def __iter__(self):
+        return iter(self.windows.traj.ctx)
+
+    def __len__(self) -> int:
+        return len(self.windows.traj.ctx)
+
+
+def segments(traj: Trajectories, frames: int, stride: int = 1) -> Trajectories:
+    """Every window of ``frames`` consecutive valid frames (starts ``stride`` apart), as trajectories: the
+    ``Windows`` of ``traj``, all gathered."""
+    windows = Windows(traj, frames, stride)
+    return windows.select(slice(None))

@@ -25,7 +25,7 @@ from ..io import atomic_path, sha256_file
 from ..runtime import model_device
 from .augment import get_augment
 from .checkpoint import read_checkpoint, save_checkpoint
-from .data import Trajectories, segments
+from .data import Trajectories, Windows
 from .parallel import any_rank, average_gradients, barrier, rank_world, sum_over_ranks
 
 
@@ -154,7 +154,7 @@ LossFn = Callable[[nn.Module, Trajectories, TrainConfig], torch.Tensor]
 
 
 @torch.no_grad()
-def evaluate_loss(model: nn.Module, segs: Trajectories, cfg: TrainConfig, loss_fn: LossFn = segment_loss) -> float:
+def evaluate_loss(model: nn.Module, segs: Trajectories | Windows, cfg: TrainConfig, loss_fn: LossFn = segment_loss) -> float:
     model.eval()
     total, count = 0.0, 0
     for i in range(0, len(segs), cfg.batch_size):
@@ -165,7 +165,7 @@ def evaluate_loss(model: nn.Module, segs: Trajectories, cfg: TrainConfig, loss_f
     return total / max(count, 1)
 
 
-def epoch_order(segs: Trajectories, cfg: TrainConfig, epoch: int) -> torch.Tensor:
+def epoch_order(segs: Trajectories | Windows, cfg: TrainConfig, epoch: int) -> torch.Tensor:
     """Segment order of one epoch, fixed by (seed, epoch) so that a resumed run repeats it exactly.
 
     With ``cfg.group`` the groups (values of ``ctx[cfg.group]``) are shuffled and each group's segments
@@ -264,8 +264,8 @@ def fit(model: nn.Module, train: Trajectories, cfg: TrainConfig, out_dir: str | 
         out_dir.mkdir(parents=True, exist_ok=True)
     device = model_device(model)
     warn_if_emulated_bf16(cfg, device)
-    segs = segments(train, cfg.segment, cfg.segment_stride).to(device)
-    val_segs = segments(val, cfg.segment, cfg.segment_stride).to(device) if val is not None else None
+    segs = Windows(train, cfg.segment, cfg.segment_stride).to(device)  # cut per batch: windows overlap
+    val_segs = Windows(val, cfg.segment, cfg.segment_stride).to(device) if val is not None else None
     steps_per_epoch = math.ceil(len(segs) / cfg.batch_size)
     augment = get_augment(cfg.augment) if cfg.augment else None
     rank, world = rank_world()

@@ -172,3 +172,10 @@ def test_the_action_cache_lives_in_the_users_cache_not_the_install_tree(monkeypa
     assert dataset.user_cache_dir() == tmp_path / "xdg" / "nff_vision" / "phyre"
     package = Path(dataset.__file__).resolve().parents[3]
     assert package not in dataset.CACHE_DIR.parents
+
+
+def test_a_shard_read_without_images_holds_the_same_states(tiny):
+    full, lean = tiny.shard(1), tiny.shard(1, images=False)
+    assert "images" not in lean.arrays and set(full.arrays) - set(lean.arrays) == {"images"}
+    for name in lean.arrays:
+        np.testing.assert_array_equal(lean.arrays[name], full.arrays[name])

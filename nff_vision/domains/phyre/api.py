@@ -62,7 +62,8 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
     if shards is not None:
         tr_idx = [i for i in tr_idx if i in shards]
         val_idx = [i for i in val_idx if i in shards]
-    return train_on_shards((ds.shard(i) for i in tr_idx), out_dir, exp, (ds.shard(i) for i in val_idx),
+    return train_on_shards((ds.shard(i, images=False) for i in tr_idx), out_dir, exp,
+                           (ds.shard(i, images=False) for i in val_idx),
                            progress, device, dt=ds.config.stride / 60.0,
                            meta={"data": str(data_dir), "data_digest": ds.digest(), "train_tasks": len(tr_idx),
                                  "val_tasks": len(val_idx),
@@ -290,8 +291,8 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
         tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
     torch.manual_seed(exp.train.seed)
     dt = ds.config.stride / 60.0
-    tr, bank, _ = states_from_shards((ds.shard(i) for i in tr_idx), dt)
-    val = states_from_shards((ds.shard(i) for i in val_idx), dt, bank)[0] if val_idx else None
+    tr, bank, _ = states_from_shards((ds.shard(i, images=False) for i in tr_idx), dt)
+    val = states_from_shards((ds.shard(i, images=False) for i in val_idx), dt, bank)[0] if val_idx else None
     for t in (tr, val):
         if t is not None:
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one

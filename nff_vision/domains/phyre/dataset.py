@@ -261,6 +261,8 @@ def check_shard(arrays: dict[str, np.ndarray], where: str) -> None:
     expect = {"actions": (K, 3), "cache_index": (K,), "lengths": (K,), "images": (K, T, 256, 256),
               "features": (K, T, N, 14), "poses": (K, T, N, 3), "velocities": (K, T, N, 3), "ball_radius": (K,)}
     for name, shape in expect.items():
+        if name == "images" and name not in arrays:  # not read (PhyreDataset.shard(images=False))
+            continue
         if arrays[name].shape != shape:
             raise DataFileError(f"{where}: field {name!r} has shape {arrays[name].shape}, expected {shape}")
     imported = "object_masks" in arrays
@@ -319,10 +321,12 @@ class PhyreDataset:
             raise DataFileError(f"{self.root}: task {unknown[0]} ({len(unknown)} task(s) in all) has rollouts of "
                                 "unknown outcome (status 0); import them with a 'status' field")
 
-    def shard(self, i: int, verify: bool = True) -> Shard:
+    def shard(self, i: int, verify: bool = True, images: bool = True) -> Shard:
+        """Task shard ``i``, checksum-verified; without ``images`` its rendered frames (most of its bytes, which
+        states and masks do not need) are not read."""
         e = self.entries[i]
         path = self.root / e["file"]
-        arrays = read_npz(path, SHARD_FIELDS, e["sha256"] if verify else None)
+        arrays = read_npz(path, SHARD_FIELDS, e["sha256"] if verify else None, skip=() if images else ("images",))
         check_shard(arrays, str(path))
         return Shard(path, arrays)
 

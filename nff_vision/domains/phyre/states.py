@@ -207,7 +207,7 @@ def load_states(ds: PhyreDataset, shards: list[int] | None = None,
                 bank: BankBuilder | None = None) -> tuple[Trajectories, BankBuilder, list[str]]:
     """All rollouts of the chosen shards of ``ds`` (read one at a time) as padded ``Trajectories``."""
     shards = range(len(ds)) if shards is None else shards
-    return states_from_shards((ds.shard(i) for i in shards), ds.config.stride / 60.0, bank)
+    return states_from_shards((ds.shard(i, images=False) for i in shards), ds.config.stride / 60.0, bank)
 
 
 def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
@@ -220,28 +220,39 @@ def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
     bank = bank or BankBuilder()
     parts, tasks, task_idx = [], [], []
     for sh in shards:
-        parts.append(shard_states(sh, bank))
+        st = shard_states(sh, bank)
+        st["q"], st["qd"] = st["q"].astype(np.float32), st["qd"].astype(np.float32)  # the model's precision
+        parts.append(st)
         task_idx.append(np.full(len(sh), len(parts) - 1))
         tasks += [sh.task] * len(sh)
     if not parts:
         raise ValueError("no rollouts to load")
-    N = max(p["q"].shape[2] for p in parts)
+    S = sum(len(p["obj_id"]) for p in parts)
+    T, N = (max(p["q"].shape[axis] for p in parts) for axis in (1, 2))
 
-    def pad(a: np.ndarray, axis: int, size: int) -> np.ndarray:
-        widths = [(0, 0)] * a.ndim
-        widths[axis] = (0, size - a.shape[axis])
-        return np.pad(a, widths)
+    def cat(key: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        """``parts[*][key]`` one after the other in one array of ``shape`` (padded with zeros), filled part
+        by part: no padded copy of a part is ever made."""
+        out, lo = np.zeros(shape, dtype), 0
+        for p in parts:
+            a = p[key]
+            out[(slice(lo, lo + len(a)),) + tuple(slice(0, n) for n in a.shape[1:])] = a
+            lo += len(a)
+        return out
 
-    cat = lambda key, axis: np.concatenate([pad(p[key], axis, N) for p in parts])  # noqa: E731
-    valid = np.concatenate([pad(np.ones(p["obj_id"].shape, bool), 1, N) for p in parts])
-    color = cat("color", 1)
-    ctx = {"obj_id": torch.from_numpy(cat("obj_id", 1)),
-           "color": torch.from_numpy(color.astype(np.int64)),
+    valid = np.zeros((S, N), bool)
+    lo = 0
+    for p in parts:
+        valid[lo:lo + len(p["obj_id"]), :p["obj_id"].shape[1]] = True
+        lo += len(p["obj_id"])
+    color = cat("color", (S, N), np.int64)
+    ctx = {"obj_id": torch.from_numpy(cat("obj_id", (S, N), np.int64)),
+           "color": torch.from_numpy(color),
            "movable": torch.from_numpy(valid & is_movable(color)).float(),
-           "theta0": torch.from_numpy(cat("theta0", 1)).float(),
+           "theta0": torch.from_numpy(cat("theta0", (S, N), np.float32)),
            "status": torch.from_numpy(np.concatenate([p["status"] for p in parts]).astype(np.int64)),
            "task": torch.from_numpy(np.concatenate(task_idx))}
-    traj = Trajectories(torch.from_numpy(cat("q", 2)).float(), torch.from_numpy(cat("qd", 2)).float(),
-                        torch.from_numpy(np.concatenate([p["length"] for p in parts]).astype(np.int64)),
-                        torch.from_numpy(valid), dt, ctx)
-    return traj, bank, tasks
+    q = torch.from_numpy(cat("q", (S, T, N, 3), np.float32))
+    qd = torch.from_numpy(cat("qd", (S, T, N, 3), np.float32))
+    length = torch.from_numpy(np.concatenate([p["length"] for p in parts]).astype(np.int64))
+    return Trajectories(q, qd, length, torch.from_numpy(valid), dt, ctx), bank, tasks
