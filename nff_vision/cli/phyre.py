@@ -114,6 +114,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--build", action="store_true",
                    help="(re)build --bench: place and really simulate every candidate of its tasks")
     add_nff_option(d)
+    d.add_argument("--classifier", default="none",
+                   help="also score every candidate with this rollout classifier checkpoint (default 'none': the "
+                        "analytic scorer only); --report --scorer classifier ranks by it")
     d.add_argument("--set", nargs="*", default=[], metavar="SECTION.KEY=VALUE",
                    help="model.KEY=VALUE: test-time changes to the NFF's model config, e.g. "
                         "model.project_contacts=true; bench.KEY=VALUE: which tasks --build takes (BenchConfig: "
@@ -128,6 +131,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--report", nargs="*", default=None, metavar="DIR",
                    help="report these scored directories (DIR1+DIR2: the ensemble of those runs, ranked by "
                         "their vote); each after the first also as a paired difference from the first")
+    d.add_argument("--scorer", default="analytic", choices=("analytic", "classifier"),
+                   help="which score --report ranks by (classifier: the runs must have been scored with one)")
     d.add_argument("--json", default=None, help="write the report here")
     add_device_option(d)
     d.set_defaults(func=_devbench)
@@ -297,12 +302,16 @@ def _devbench(args: argparse.Namespace) -> None:
         i, n = parse_shard(args.shard)
         nff = devbench.with_overrides(load_model(args.nff, device_option(args), domain="phyre"), args.set)
         meta = {"nff": fingerprint(args.nff), "set": sorted(args.set)}
+        clf = None
+        if args.classifier != "none":
+            clf = load_model(args.classifier, device_option(args), domain="phyre").eval()
+            meta["classifier"] = fingerprint(args.classifier)
         if args.jitter_px:
             meta["jitter"] = {"px": args.jitter_px, "seed": args.jitter_seed}
-        devbench.score(bench, nff, None, args.out, (i, n), meta, jitter_px=args.jitter_px,
+        devbench.score(bench, nff, clf, args.out, (i, n), meta, jitter_px=args.jitter_px,
                        jitter_seed=args.jitter_seed)
     if args.report:
-        res = devbench.compare(bench, [(d, d.split("+") if "+" in d else d) for d in args.report])
+        res = devbench.compare(bench, [(d, d.split("+") if "+" in d else d) for d in args.report], args.scorer)
         print(devbench.format_report(res))
         _write(args.json, res)
 

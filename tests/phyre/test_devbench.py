@@ -16,14 +16,15 @@ CANDIDATES = 150
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """A benchmark of the first test task of each cross-template test template, scored by the shipped NFF, and
-    the same tasks planned by ``nff phyre plan``'s code with the real simulator."""
+    """A benchmark of the first test task of each cross-template test template, scored by the shipped NFF and
+    classifier, and the same tasks planned by ``nff phyre plan``'s code with the real simulator."""
     root = tmp_path_factory.mktemp("devbench")
     bench = devbench.build(root / "bench.npz", devbench.BenchConfig(candidates=CANDIDATES, skip_per_template=0,
                                                                      tasks_per_template=1), progress=False)
     nff = load_model(str(MODELS / "phyre" / "nff.pt"))
-    devbench.score(bench, nff, None, root / "run", meta={"nff": "shipped"}, progress=False)
-    plan.run(root / "plan", nff, None, plan.PlanConfig(candidates=CANDIDATES, tasks_per_template=1), progress=False)
+    clf = load_model(str(MODELS / "phyre" / "classifier.pt")).eval()
+    devbench.score(bench, nff, clf, root / "run", meta={"nff": "shipped"}, progress=False)
+    plan.run(root / "plan", nff, clf, plan.PlanConfig(candidates=CANDIDATES, tasks_per_template=1), progress=False)
     return root, bench
 
 
@@ -31,19 +32,23 @@ def test_the_offline_count_submits_what_the_planner_submits_to_the_real_simulato
     root, bench = built
     assert devbench.load(root / "bench.npz").tasks == bench.tasks and len(bench.tasks) == 5
     runs = devbench.read_run(bench, root / "run")
-    per_task = devbench.per_task(bench, runs)
-    solved = 0
-    for s, (task, p) in enumerate(zip(bench.tasks, runs)):
-        record = json.loads(plan.records(root / "plan").path(task).read_text())
-        index, status = bench.task(s)
-        np.testing.assert_array_equal(p["index"], index)
-        offline = attempts_in_order(status[devbench.planned_order(p, "analytic", 1.0)])
-        assert offline == record["attempts"]["analytic"]
-        assert per_task[s] == pytest.approx(devbench.task_auccess(status, devbench.planned_order(p, "analytic", 1.0)))
-        solved += offline[-1] == 1
-    assert solved >= 1  # the check covers solved tasks, not only failures
     merged = plan.merge(root / "plan")
-    assert float(per_task.mean()) == pytest.approx(merged["analytic"]["auccess"])
+    for scorer in ("analytic", "classifier"):
+        per_task = devbench.per_task(bench, runs, scorer)
+        solved = 0
+        for s, (task, p) in enumerate(zip(bench.tasks, runs)):
+            record = json.loads(plan.records(root / "plan").path(task).read_text())
+            index, status = bench.task(s)
+            np.testing.assert_array_equal(p["index"], index)
+            order = devbench.planned_order(p, scorer, 1.0)
+            offline = attempts_in_order(status[order])
+            assert offline == record["attempts"][scorer]
+            assert per_task[s] == pytest.approx(devbench.task_auccess(status, order))
+            solved += offline[-1] == 1
+        assert solved >= 1  # the check covers solved tasks, not only failures
+        assert float(per_task.mean()) == pytest.approx(merged[scorer]["auccess"])
+    by_classifier = devbench.compare(bench, [("shipped", root / "run")], "classifier")["runs"]["shipped"]
+    assert by_classifier["per_task_auccess"] == pytest.approx(devbench.per_task(bench, runs, "classifier").tolist())
 
 
 def test_report_per_template_and_paired_differences_by_hand(built):
@@ -73,6 +78,8 @@ def test_an_ensemble_of_a_run_with_itself_plans_as_the_run(built):
     assert "| twice − one | +0.00 ± 0.00 | 0 / 0 |" in devbench.paired_table(res, [("twice", "one")])
     with pytest.raises(KeyError, match="no run named 'three'"):
         devbench.paired_table(res, [("three", "one")])
+    with pytest.raises(ValueError, match="run twice: no classifier scores"):  # a vote ranks by the analytic rule
+        devbench.compare(bench, [("one", root / "run"), ("twice", [root / "run", root / "run"])], "classifier")
 
 
 def test_a_scored_run_serves_every_benchmark_of_its_tasks(built):

@@ -316,16 +316,20 @@ def with_overrides(nff, overrides: list[str]):
     return nff
 
 
-def compare(bench: Bench, named: list[tuple[str, str | list]]) -> dict:
-    """``report`` of each scored directory ``(name, dir)`` (a list of directories: their ``ensemble``), and
-    each after the first as a paired difference from the first."""
+def compare(bench: Bench, named: list[tuple[str, str | list]], scorer: str = "analytic") -> dict:
+    """``report`` of each scored directory ``(name, dir)`` (a list of directories: their ``ensemble``) ranked
+    by ``scorer``, and each after the first as a paired difference from the first."""
     if len({n for n, _ in named}) != len(named):
         raise ValueError(f"runs to compare need distinct names, got {[n for n, _ in named]}")
     runs = [read_run(bench, d) for _, d in named]
+    for (name, _), r in zip(named, runs):
+        if r and f"score_{scorer}" not in r[0]:
+            raise ValueError(f"run {name}: no {scorer} scores (score it with --classifier, not as an ensemble), "
+                             "or report it with --scorer analytic")
     res = {"bench": {"tasks": len(bench.tasks), "candidates": bench.candidates, "setup": bench.setup,
-                     "fold": bench.fold}, "runs": {}}
+                     "fold": bench.fold, "scorer": scorer}, "runs": {}}
     for k, ((name, d), r) in enumerate(zip(named, runs)):
-        res["runs"][name] = {**report(bench, r), "dir": "+".join(map(str, d)) if isinstance(d, list) else str(d),
+        res["runs"][name] = {**report(bench, r, scorer), "dir": "+".join(map(str, d)) if isinstance(d, list) else str(d),
                              "settings": run_settings(d)}
         if k:
             first = res["runs"][named[0][0]]["per_task_auccess"]
@@ -348,7 +352,8 @@ def paired_table(res: dict, pairs: list[tuple[str, str]]) -> str:
 def format_report(res: dict) -> str:
     """The comparison as Markdown tables."""
     b = res["bench"]
-    lines = [f"{b['tasks']} tasks of {b['setup']} fold {b['fold']}, the first {b['candidates']} cache actions each",
+    lines = [f"{b['tasks']} tasks of {b['setup']} fold {b['fold']}, the first {b['candidates']} cache actions each, "
+             f"ranked by the {b.get('scorer', 'analytic')} scorer",
              "", "| run | AUCCESS ± SE | paired vs first ± SE (ahead / behind) | solved ≤ 100 (%) | first solving "
              "attempt, median | overlap px, median / p95 |", "| --- | --- | --- | --- | --- | --- |"]
     for d, r in res["runs"].items():
