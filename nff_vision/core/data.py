@@ -74,6 +74,17 @@ class Trajectories:
         return Trajectories(self.q[:, :frames], self.qd[:, :frames], self.length.clamp(max=frames), self.valid,
                             self.dt, dict(self.ctx))
 
+    def every(self, k: int) -> "Trajectories":
+        """Every ``k``-th frame (frames 0, k, 2k, ...; ``dt`` times ``k``; copied, so the full frames can be
+        freed); a trajectory keeps the thinned frames that fall within its valid ones."""
+        if not isinstance(k, int) or k < 1:
+            raise ValueError(f"frame step must be a positive integer, got {k!r}")
+        if k == 1:
+            return self
+        length = torch.div(self.length - 1, k, rounding_mode="floor") + 1  # a length of 0 stays 0
+        return Trajectories(self.q[:, ::k].contiguous(), self.qd[:, ::k].contiguous(), length, self.valid,
+                            self.dt * k, dict(self.ctx))
+
     def to(self, device: torch.device | str) -> "Trajectories":
         return Trajectories(self.q.to(device), self.qd.to(device), self.length.to(device), self.valid.to(device),
                             self.dt, {k: v.to(device) for k, v in self.ctx.items()})

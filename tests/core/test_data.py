@@ -48,3 +48,15 @@ def test_windows_refuse_segments_longer_than_the_data():
         Windows(ramp(), frames=10)
     with pytest.raises(ValueError, match="at least 2 frames"):
         Windows(ramp(), frames=1)
+
+
+def test_every_kth_frame_keeps_the_frames_within_each_length():
+    traj = ramp()  # lengths 9, 6, 4, dt 0.5
+    thin = traj.every(3)  # frames 0, 3, 6
+    assert thin.q[0, :, 0, 0].tolist() == [0, 30, 60] and torch.equal(thin.qd, -thin.q)
+    assert thin.length.tolist() == [3, 2, 2] and thin.dt == 1.5  # frames 0-8: 0, 3, 6; 0-5: 0, 3; 0-3: 0, 3
+    assert thin.ctx["id"].tolist() == [7, 8, 9] and traj.every(1) is traj
+    empty = Trajectories(traj.q, traj.qd, torch.tensor([0, 1, 6]), traj.valid, 0.5)
+    assert empty.every(3).length.tolist() == [0, 1, 2]
+    with pytest.raises(ValueError, match="positive integer, got 0"):
+        traj.every(0)

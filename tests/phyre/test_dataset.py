@@ -6,11 +6,17 @@ import sys
 import time
 from pathlib import Path
 
+import dataclasses
+
 import numpy as np
 import pytest
+import torch
 
+from nff_vision.core.checkpoint import read_checkpoint
+from nff_vision.domains.phyre.api import ClassifierExperiment, classifier_frame_step, train_classifier
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import GenerateConfig, PhyreDataset, action_cache, generate, plan_tasks
+from nff_vision.domains.phyre.states import states_from_shards
 from nff_vision.io import DataFileError
 
 from ..paths import MODELS
@@ -90,6 +96,34 @@ def test_velocities_are_per_step_differences(tiny):
         step = frame * 60
         expect = (fine[step, :, :2].astype(np.float64) - fine[step - 1, :, :2]) * 256 * 60
         np.testing.assert_allclose(shard.velocities[k, frame, :, :2], expect, rtol=1e-5, atol=1e-3)
+
+
+def test_dense_rollouts_thinned_to_one_second_are_the_sparse_ones(tmp_path):
+    """The same actions recorded every 0.1 s and every 1 s: every tenth dense frame is the sparse frame (what
+    the classifier trains on from dense data), lengths included (solved rollouts end early). Angles agree up
+    to whole turns: a ball rolls more than half a turn in 1 s, so only the dense frames unwrap it right."""
+    cfg = dataclasses.replace(TINY, template_ids=("00000",), tasks_per_template=1)
+    sparse = generate(tmp_path / "sparse", cfg, workers=1, progress=False)
+    dense = generate(tmp_path / "dense", dataclasses.replace(cfg, stride=6), workers=1, progress=False)
+    a, bank = states_from_shards([sparse.shard(0, images=False)], 1.0)[:2]
+    b = states_from_shards([dense.shard(0, images=False)], 0.1)[0]
+    assert b.n_frames == 167 and (a.length < 17).any()  # some rollouts solve before the 17th second
+    thin = b.every(classifier_frame_step(6, dense.root))
+    assert thin.dt == pytest.approx(1.0) and thin.q.shape == a.q.shape
+    torch.testing.assert_close(thin.length, a.length)
+    real = torch.arange(17)[None, :] < a.length[:, None]  # [S, T]; padding repeats each one's last frame
+    torch.testing.assert_close(thin.q[..., :2][real], a.q[..., :2][real])
+    torch.testing.assert_close(thin.qd[real], a.qd[real])
+    rho = torch.from_numpy(bank.extent(a.ctx["obj_id"].numpy())).float()[:, None]  # [S, 1, N]
+    turns = ((thin.q[..., 2] - a.q[..., 2]) / (2 * np.pi * rho))[real]
+    torch.testing.assert_close(turns, turns.round(), atol=1e-3, rtol=0)
+    assert (turns.round().abs() >= 1).any()  # the sparse frames miss a turn of the rolling ball
+    exp = ClassifierExperiment(model_config={"dim": 16, "depth": 1, "heads": 2}, val_tasks=0)
+    exp.train.epochs, exp.train.batch_size = 1, 4
+    out = train_classifier(dense.root, tmp_path / "clf", exp, progress=False)  # sees 17 frames 1 s apart
+    assert read_checkpoint(out)["meta"]["n_train"] == 4
+    with pytest.raises(ValueError, match="stride 7 does not divide 60"):
+        classifier_frame_step(7, "data/x")
 
 
 def test_killed_generation_resumes_to_identical_bytes(tiny, tmp_path):

@@ -279,6 +279,14 @@ def classifier_loss(model, batch, cfg) -> torch.Tensor:
     return model.loss(batch)
 
 
+def classifier_frame_step(stride: int, where: str | os.PathLike) -> int:
+    """How many of a dataset's frames (``stride`` simulator steps apart) make the classifier's 1 s."""
+    if stride <= 0 or 60 % stride:
+        raise ValueError(f"{where}: the classifier needs frames 1 s apart (60 simulator steps), and stride "
+                         f"{stride} does not divide 60")
+    return 60 // stride
+
+
 def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ClassifierExperiment,
                      progress: bool = True, shards: list[int] | None = None, device: str = "cpu") -> Path:
     """Trains the rollout classifier on the real rollouts of a dataset's training tasks (validation on the
@@ -290,9 +298,10 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
     if shards is not None:
         tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
     torch.manual_seed(exp.train.seed)
-    dt = ds.config.stride / 60.0
+    dt, k = ds.config.stride / 60.0, classifier_frame_step(ds.config.stride, data_dir)
     tr, bank, _ = states_from_shards((ds.shard(i, images=False) for i in tr_idx), dt)
     val = states_from_shards((ds.shard(i, images=False) for i in val_idx), dt, bank)[0] if val_idx else None
+    tr, val = (None if t is None else t.every(k) for t in (tr, val))  # the classifier's frames are 1 s apart
     for t in (tr, val):
         if t is not None:
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
