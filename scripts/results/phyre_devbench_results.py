@@ -32,6 +32,9 @@ def main() -> None:
                     help="also compare on the tasks of --bench that this (earlier) benchmark does not hold")
     ap.add_argument("--pair", action="append", default=[], metavar="A:B",
                     help="also the paired difference of run A minus run B (repeatable)")
+    ap.add_argument("--scorer", action="append", default=[], metavar="NAME=SCORER",
+                    help="rank run NAME by SCORER (analytic or classifier; repeatable; default analytic), e.g. to "
+                         "pair a run's classifier order with its analytic one (the same DIR under two names)")
     ap.add_argument("--section", required=True, help="the <!-- NAME:begin/end --> block of --results to rewrite")
     ap.add_argument("--log", action="append", default=[], metavar="NAME=TIME_LOG",
                     help="a run's `/usr/bin/time -v` log, for its wall time and peak memory (repeatable)")
@@ -48,7 +51,14 @@ def main() -> None:
     a = ap.parse_args()
     runs = [(n, d.split("+") if "+" in d else d) for n, d in named_runs(a.run, "--run NAME=DIR")]
     bench = devbench.load(a.bench)
-    res = devbench.compare(bench, runs)
+    scorers = dict(named_runs(a.scorer, "--scorer NAME=SCORER"))
+    bad = {n: v for n, v in scorers.items() if v not in ("analytic", "classifier")}
+    if bad:
+        raise SystemExit(f"--scorer takes NAME=analytic|classifier, got {bad}")
+    try:
+        res = devbench.compare(bench, runs, scorers)
+    except ValueError as e:
+        raise SystemExit(f"--run/--scorer: {e}") from None
     write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
     cmd = "python scripts/results/phyre_devbench_results.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
     lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}` from these scoring runs:"]
@@ -59,8 +69,10 @@ def main() -> None:
             continue
         extra = " ".join([f"--set {x}" for x in s.get("set", [])]
                          + ([f"--jitter-px {s['jitter']['px']} --jitter-seed {s['jitter']['seed']}"] if "jitter" in s else []))
-        lines.append(f"- {name}: `nff phyre devbench --nff <checkpoint sha256 {s['nff'][:12]}…> --out {d}"
-                     f"{' ' + extra if extra else ''}`")
+        bench_opt = f"--bench {a.bench} " if Path(a.bench).resolve() != Path(devbench.DEFAULT).resolve() else ""
+        clf = f" --classifier <checkpoint sha256 {s['classifier'][:12]}…>" if "classifier" in s else ""
+        lines.append(f"- {name}: `nff phyre devbench {bench_opt}--nff <checkpoint sha256 {s['nff'][:12]}…>{clf} "
+                     f"--out {d}{' ' + extra if extra else ''}`")
     for name, log in named_runs(a.log, "--log NAME=TIME_LOG") if a.log else []:
         text = Path(log).read_text() if Path(log).exists() else ""
         wall = next((ln.split("): ")[-1] for ln in text.splitlines() if "Elapsed (wall clock)" in ln), "?")
@@ -73,7 +85,7 @@ def main() -> None:
         lines += ["", devbench.paired_table(res, pairs)]
     if a.unseen_beyond:
         rest = bench.without(devbench.load(a.unseen_beyond))
-        sub = devbench.compare(rest, runs)
+        sub = devbench.compare(rest, runs, scorers)
         res["unseen"] = sub
         write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
         lines += ["", f"The same on the {len(rest.tasks)} tasks that `{a.unseen_beyond}` does not hold (before these "

@@ -51,6 +51,21 @@ def test_the_offline_count_submits_what_the_planner_submits_to_the_real_simulato
     assert by_classifier["per_task_auccess"] == pytest.approx(devbench.per_task(bench, runs, "classifier").tolist())
 
 
+def test_runs_ranked_by_different_scorers_are_paired(built):
+    root, bench = built
+    named = [("analytic", root / "run"), ("classifier", root / "run")]
+    res = devbench.compare(bench, named, {"classifier": "classifier"})  # the first by the default, analytic
+    a, c = res["runs"]["analytic"], res["runs"]["classifier"]
+    assert (a["scorer"], c["scorer"], res["bench"]["scorer"]) == ("analytic", "classifier", "per run")
+    runs = devbench.read_run(bench, root / "run")
+    assert a["per_task_auccess"] == pytest.approx(devbench.per_task(bench, runs, "analytic").tolist())
+    diff = devbench.per_task(bench, runs, "classifier") - devbench.per_task(bench, runs, "analytic")
+    assert c["paired_vs_first"]["mean"] == pytest.approx(float(diff.mean()))
+    assert "| classifier | classifier |" in devbench.format_report(res)
+    with pytest.raises(ValueError, match=r"scorer given for runs \['other'\]"):
+        devbench.compare(bench, named, {"other": "classifier"})
+
+
 def test_report_per_template_and_paired_differences_by_hand(built):
     root, bench = built
     res = devbench.compare(bench, [("shipped", root / "run")])

@@ -316,20 +316,27 @@ def with_overrides(nff, overrides: list[str]):
     return nff
 
 
-def compare(bench: Bench, named: list[tuple[str, str | list]], scorer: str = "analytic") -> dict:
+def compare(bench: Bench, named: list[tuple[str, str | list]], scorer: str | dict[str, str] = "analytic") -> dict:
     """``report`` of each scored directory ``(name, dir)`` (a list of directories: their ``ensemble``) ranked
-    by ``scorer``, and each after the first as a paired difference from the first."""
+    by ``scorer`` (one for all, or ``{name: scorer}``, analytic for a run it does not name), and each after the
+    first as a paired difference from the first."""
     if len({n for n, _ in named}) != len(named):
         raise ValueError(f"runs to compare need distinct names, got {[n for n, _ in named]}")
+    unknown = sorted(set(scorer) - {n for n, _ in named}) if isinstance(scorer, dict) else []
+    if unknown:
+        raise ValueError(f"scorer given for runs {unknown} that are not compared; runs: {[n for n, _ in named]}")
+    by_run = {n: scorer.get(n, "analytic") if isinstance(scorer, dict) else scorer for n, _ in named}
     runs = [read_run(bench, d) for _, d in named]
     for (name, _), r in zip(named, runs):
-        if r and f"score_{scorer}" not in r[0]:
-            raise ValueError(f"run {name}: no {scorer} scores (score it with --classifier, not as an ensemble), "
-                             "or report it with --scorer analytic")
+        if r and f"score_{by_run[name]}" not in r[0]:
+            raise ValueError(f"run {name}: no {by_run[name]} scores (score it with --classifier, not as an "
+                             "ensemble), or report it with --scorer analytic")
+    one = set(by_run.values())
     res = {"bench": {"tasks": len(bench.tasks), "candidates": bench.candidates, "setup": bench.setup,
-                     "fold": bench.fold, "scorer": scorer}, "runs": {}}
+                     "fold": bench.fold, "scorer": one.pop() if len(one) == 1 else "per run"}, "runs": {}}
     for k, ((name, d), r) in enumerate(zip(named, runs)):
-        res["runs"][name] = {**report(bench, r, scorer), "dir": "+".join(map(str, d)) if isinstance(d, list) else str(d),
+        res["runs"][name] = {**report(bench, r, by_run[name]), "scorer": by_run[name],
+                             "dir": "+".join(map(str, d)) if isinstance(d, list) else str(d),
                              "settings": run_settings(d)}
         if k:
             first = res["runs"][named[0][0]]["per_task_auccess"]
@@ -352,15 +359,19 @@ def paired_table(res: dict, pairs: list[tuple[str, str]]) -> str:
 def format_report(res: dict) -> str:
     """The comparison as Markdown tables."""
     b = res["bench"]
+    scorer = b.get("scorer", "analytic")
+    per_run = scorer == "per run"
+    ranked = "each run ranked by the scorer the table names" if per_run else f"ranked by the {scorer} scorer"
     lines = [f"{b['tasks']} tasks of {b['setup']} fold {b['fold']}, the first {b['candidates']} cache actions each, "
-             f"ranked by the {b.get('scorer', 'analytic')} scorer",
-             "", "| run | AUCCESS ± SE | paired vs first ± SE (ahead / behind) | solved ≤ 100 (%) | first solving "
-             "attempt, median | overlap px, median / p95 |", "| --- | --- | --- | --- | --- | --- |"]
+             f"{ranked}", "", "| run |" + (" scorer |" if per_run else "") + " AUCCESS ± SE | paired vs first ± SE "
+             "(ahead / behind) | solved ≤ 100 (%) | first solving attempt, median | overlap px, median / p95 |",
+             "| --- " * (6 + per_run) + "|"]
     for d, r in res["runs"].items():
         p = r.get("paired_vs_first")
         pv = f"{p['mean']:+.2f} ± {p['se']:.2f} ({p['ahead']} / {p['behind']})" if p else "—"
         ov = f"{r['overlap_px_median']:.1f} / {r['overlap_px_p95']:.1f}" if "overlap_px_median" in r else "—"
-        lines.append(f"| {d} | {r['auccess']:.2f} ± {r['auccess_se']:.2f} | {pv} | {r['solved_at_100']:.0f} | "
+        lines.append(f"| {d} |" + (f" {r['scorer']} |" if per_run else "")
+                     + f" {r['auccess']:.2f} ± {r['auccess_se']:.2f} | {pv} | {r['solved_at_100']:.0f} | "
                      f"{r['first_solving_median']:.0f} | {ov} |")
     lines += ["", "| run | template | AUCCESS | ROC AUC | predicted goal reached: real solved / real failed |",
               "| --- | --- | --- | --- | --- |"]
