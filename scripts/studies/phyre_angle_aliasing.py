@@ -61,8 +61,8 @@ def measure(data: str) -> dict:
 
 
 def block(res: dict, command: str) -> str:
-    lines = [f"Produced {datetime.date.today()} on {machine()} by `{command}` (the 1-s frames are every "
-             f"{60 // res['stride']}-th frame of the dense data):", "",
+    lines = [f"Produced {datetime.date.today()} on {machine()} by `{command}` (the 1-s frames: one "
+             f"of every {60 // res['stride']} frames of the dense data, as the sparse recipe records them):", "",
              "| movable objects | 1-s steps | steps turning more than half a turn (aliased by 1-s frames) | "
              "rollouts with such an object | of them with at least one such step | largest turn in 1 s (rad) |",
              "| --- | --- | --- | --- | --- | --- |"]
