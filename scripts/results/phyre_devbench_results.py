@@ -35,6 +35,8 @@ def main() -> None:
     ap.add_argument("--scorer", action="append", default=[], metavar="NAME=SCORER",
                     help="rank run NAME by SCORER (analytic or classifier; repeatable; default analytic), e.g. to "
                          "pair a run's classifier order with its analytic one (the same DIR under two names)")
+    ap.add_argument("--roc-auc", action="store_true",
+                    help="also each run's ROC AUC of its score over every candidate of every task, pooled")
     ap.add_argument("--section", required=True, help="the <!-- NAME:begin/end --> block of --results to rewrite")
     ap.add_argument("--log", action="append", default=[], metavar="NAME=TIME_LOG",
                     help="a run's `/usr/bin/time -v` log, for its wall time and peak memory (repeatable)")
@@ -80,6 +82,9 @@ def main() -> None:
         lines.append(f"- {name}: {wall} wall on one thread (other jobs shared the two cores), peak {peak:.2f} GiB"
                      if peak else f"- {name}: no time log")
     lines += ["", devbench.format_report(res)]
+    if a.roc_auc:
+        lines += ["", "| run | scorer | ROC AUC, every candidate of every task pooled |", "| --- | --- | --- |",
+                  *[f"| {n} | {r['scorer']} | {r['roc_auc']:.3f} |" for n, r in res["runs"].items()]]
     pairs = [tuple(p.split(":", 1)) for p in a.pair]
     if pairs:
         lines += ["", devbench.paired_table(res, pairs)]

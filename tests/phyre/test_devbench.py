@@ -74,6 +74,12 @@ def test_report_per_template_and_paired_differences_by_hand(built):
     assert a["auccess"] == pytest.approx(np.mean([r["auccess"] for r in a["templates"].values()]))  # 1 task each
     assert 0 <= a["overlap_px_median"] <= a["overlap_px_p95"] < 50
     assert "| 00010 |" in devbench.format_report(res)
+    runs = devbench.read_run(bench, root / "run")
+    oracle = [{**p, "score_analytic": bench.task(s)[1].astype(float)} for s, p in enumerate(runs)]  # real status
+    assert devbench.report(bench, oracle)["roc_auc"] == 1.0  # pooled over every candidate of every task
+    worst = [{**p, "score_analytic": -bench.task(s)[1].astype(float)} for s, p in enumerate(runs)]
+    assert devbench.report(bench, worst)["roc_auc"] == 0.0
+    assert 0.0 < a["roc_auc"] < 1.0
     d = devbench.paired(np.array([1.0, 2.0, 3.0]), np.array([0.0, 2.0, 5.0]))
     assert d["mean"] == pytest.approx(-1 / 3) and (d["ahead"], d["behind"]) == (1, 1)
     assert d["se"] == pytest.approx(np.std([1.0, 0.0, -2.0], ddof=1) / np.sqrt(3))

@@ -262,8 +262,9 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
 
 
 def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> dict:
-    """AUCCESS of the planned order, per template ROC AUC of the score, median first solving attempt, the
-    rate of predicted goal contact among real failures and real solutions, and the predicted overlap."""
+    """AUCCESS of the planned order, ROC AUC of the score (every candidate of every task pooled, and per
+    template), median first solving attempt, the rate of predicted goal contact among real failures and real
+    solutions, and the predicted overlap."""
     from .api import roc_auc
 
     orders = [planned_order(p, scorer, spread) for p in runs]
@@ -287,7 +288,8 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
                       "reached_if_solved": float(r[y].mean()) if y.any() else float("nan"),
                       "reached_if_failed": float(r[~y].mean()) if (~y).any() else float("nan")}
     solved = [f for f in firsts if f is not None]
-    out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()),
+    pooled = [np.concatenate([np.concatenate(t[k]) for t in templates.values()]) for k in ("score", "y")]
+    out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()), "roc_auc": roc_auc(pooled[0], pooled[1].astype(int)),
            "auccess_se": float(auc.std(ddof=1) / np.sqrt(len(auc))) if len(auc) > 1 else float("nan"),
            "solved_at_100": 100 * len(solved) / len(firsts),
            "first_solving_median": float(np.median(solved)) if solved else float("nan"), "templates": rows}
