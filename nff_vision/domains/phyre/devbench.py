@@ -289,7 +289,8 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
                       "reached_if_failed": float(r[~y].mean()) if (~y).any() else float("nan")}
     solved = [f for f in firsts if f is not None]
     pooled = [np.concatenate([np.concatenate(t[k]) for t in templates.values()]) for k in ("score", "y")]
-    out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()), "roc_auc": roc_auc(pooled[0], pooled[1].astype(int)),
+    out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()),
+           "roc_auc": roc_auc(pooled[0], pooled[1].astype(int)),
            "auccess_se": float(auc.std(ddof=1) / np.sqrt(len(auc))) if len(auc) > 1 else float("nan"),
            "solved_at_100": 100 * len(solved) / len(firsts),
            "first_solving_median": float(np.median(solved)) if solved else float("nan"), "templates": rows}
