@@ -54,9 +54,6 @@ def main() -> None:
     runs = [(n, d.split("+") if "+" in d else d) for n, d in named_runs(a.run, "--run NAME=DIR")]
     bench = devbench.load(a.bench)
     scorers = dict(named_runs(a.scorer, "--scorer NAME=SCORER"))
-    bad = {n: v for n, v in scorers.items() if v not in ("analytic", "classifier")}
-    if bad:
-        raise SystemExit(f"--scorer takes NAME=analytic|classifier, got {bad}")
     try:
         res = devbench.compare(bench, runs, scorers)
     except ValueError as e:

@@ -44,6 +44,7 @@ REPO_DATA = Path(__file__).resolve().parents[3] / "data" / "phyre"
 # the benchmark of record since 2026-12-19: tasks 21-50 of each test template (150); its first 50 tasks are
 # the first benchmark's, REPO_DATA / "devbench_cross_fold1.npz" (tasks 21-30, every result of 2026-12-18)
 DEFAULT = REPO_DATA / "devbench_cross_fold1_150.npz"
+SCORERS = ("analytic", "classifier")  # the scores a scoring run can hold (``score_<name>``)
 
 
 @dataclasses.dataclass
@@ -329,6 +330,9 @@ def compare(bench: Bench, named: list[tuple[str, str | list]], scorer: str | dic
     if unknown:
         raise ValueError(f"scorer given for runs {unknown} that are not compared; runs: {[n for n, _ in named]}")
     by_run = {n: scorer.get(n, "analytic") if isinstance(scorer, dict) else scorer for n, _ in named}
+    bad = {n: v for n, v in by_run.items() if v not in SCORERS}
+    if bad:
+        raise ValueError(f"unknown scorer for runs {bad}; scorers: {SCORERS}")
     runs = [read_run(bench, d) for _, d in named]
     for (name, _), r in zip(named, runs):
         if r and f"score_{by_run[name]}" not in r[0]:

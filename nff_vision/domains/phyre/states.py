@@ -222,6 +222,7 @@ def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
     for sh in shards:
         st = shard_states(sh, bank)
         st["q"], st["qd"] = st["q"].astype(np.float32), st["qd"].astype(np.float32)  # the model's precision
+        st["valid"] = np.ones(st["obj_id"].shape, bool)
         parts.append(st)
         task_idx.append(np.full(len(sh), len(parts) - 1))
         tasks += [sh.task] * len(sh)
@@ -240,11 +241,7 @@ def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
             lo += len(a)
         return out
 
-    valid = np.zeros((S, N), bool)
-    lo = 0
-    for p in parts:
-        valid[lo:lo + len(p["obj_id"]), :p["obj_id"].shape[1]] = True
-        lo += len(p["obj_id"])
+    valid = cat("valid", (S, N), bool)
     color = cat("color", (S, N), np.int64)
     ctx = {"obj_id": torch.from_numpy(cat("obj_id", (S, N), np.int64)),
            "color": torch.from_numpy(color),
