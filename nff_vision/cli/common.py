@@ -117,7 +117,7 @@ def add_train_parser(verbs, help: str, data: str, out: str, config: str, example
     t.add_argument("--data", default=data, help=f"{data_help} (default {data})")
     t.add_argument("--out", default=out, help=f"run directory: checkpoints, log, resume state (default {out})")
     t.add_argument("--config", default=None, help=f"experiment JSON (e.g. {config})")
-    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"e.g. {example}")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help=f"override fields as model.KEY=VALUE, train.KEY=VALUE or experiment.KEY=VALUE, e.g. {example}")
     add_device_option(t, "training")
     t.add_argument("--procs", type=int, default=1,
                    help="data-parallel processes of one thread each (CPU; e.g. 2 on a 2-core machine)")

@@ -80,10 +80,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     tc = add_train_parser(v, "train the rollout classifier on a dataset's rollouts (label: solved)",
                           "data/generated/phyre/ball_cross_template_fold1", "runs/phyre_classifier",
                           "models/phyre/classifier.json", "train.epochs=2", _train_classifier, name="train-classifier")
-    tc.add_argument("--rollouts", choices=["true", "nff", "both"], default=None,
+    tc.add_argument("--rollouts", choices=["true", "nff", "both", "unseen"], default=None,
                     help="learn from the real simulator's rollouts (the config's default), the NFF's predictions "
-                         "of them from frame 0 (what planning scores), or both")
-    tc.add_argument("--nff", default=None, help="the NFF checkpoint predicting them (with --rollouts nff|both)")
+                         "of them from frame 0 (what planning scores), both, or unseen: each predicted by an NFF "
+                         "that never saw its template (--nff A,B,...: checkpoints trained with "
+                         "--set experiment.template_fold=i/k, one per i)")
+    tc.add_argument("--nff", default=None, help="the NFF checkpoint predicting them (with --rollouts nff|both; "
+                                                "comma-separated checkpoints with --rollouts unseen)")
 
     c = v.add_parser("score", help="classifier and analytic scorer on real and NFF-predicted rollouts")
     add_nff_option(c)

@@ -37,16 +37,25 @@ class Experiment:
         return {"test_integrator": to_dict(IntegratorConfig.parse(self.test_integrator))}
 
 
+SECTIONS = ("model.", "train.", "experiment.")  # what an override names: the model's, the trainer's or the
+# experiment's own fields (``experiment.val_tasks=1``)
+
+
 def read_experiment(cls: type[E], path: str | os.PathLike | None, overrides: list[str] = ()) -> E:
-    """Reads an experiment JSON (unknown keys fail) and applies ``train.x=...`` / ``model.x=...`` overrides."""
+    """Reads an experiment JSON (unknown keys fail) and applies ``train.x=...`` / ``model.x=...`` /
+    ``experiment.x=...`` overrides."""
     exp = cls()
     if path is not None:
         exp = from_dict(cls, json.loads(Path(path).read_text()), where=str(path))
-    mcfg = from_dict(model_config_class(exp.model), exp.model_config, where=f"{path}: model_config")
-    mo = [o[len("model."):] for o in overrides if o.startswith("model.")]
-    to = [o[len("train."):] for o in overrides if o.startswith("train.")]
-    bad = [o for o in overrides if not o.startswith(("model.", "train."))]
+    bad = [o for o in overrides if not o.startswith(SECTIONS)]
     if bad:
-        raise ValueError(f"overrides must start with 'model.' or 'train.': {bad}")
-    mcfg = apply_overrides(mcfg, mo, where="model")
-    return dataclasses.replace(exp, model_config=to_dict(mcfg), train=apply_overrides(exp.train, to, where="train"))
+        raise ValueError(f"overrides must start with one of {SECTIONS}: {bad}")
+    part = lambda sec: [o[len(sec):] for o in overrides if o.startswith(sec)]  # noqa: E731
+    nested = [o for o in part("experiment.") if o.split("=", 1)[0].split(".")[0] in ("model", "model_config", "train")]
+    if nested:
+        raise ValueError(f"experiment.{nested[0]}: set the model's and the trainer's fields as model.KEY / train.KEY")
+    exp = apply_overrides(exp, part("experiment."), where="experiment")
+    mcfg = from_dict(model_config_class(exp.model), exp.model_config, where=f"{path}: model_config")
+    mcfg = apply_overrides(mcfg, part("model."), where="model")
+    return dataclasses.replace(exp, model_config=to_dict(mcfg),
+                               train=apply_overrides(exp.train, part("train."), where="train"))

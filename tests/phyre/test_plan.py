@@ -276,6 +276,48 @@ def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):
         api.ClassifierExperiment(rollouts="simulated")
 
 
+def test_template_folds_leave_templates_out_and_the_classifier_sees_each_predicted_by_a_model_that_never_saw_it(
+        small, tmp_path):
+    """``template_fold=i/k`` trains without the i-th of k groups of templates (recorded in the checkpoint);
+    ``rollouts="unseen"`` predicts every rollout with the checkpoint that left its template out."""
+    exp = api.load_experiment(None, ["train.epochs=1", "train.batch_size=16", "model.hidden=16",
+                                     "experiment.template_fold=1/3"])
+    ckpt = api.train(small.root, tmp_path / "fold1", exp, progress=False)
+    meta = read_checkpoint(ckpt)["meta"]
+    assert meta["held_out_templates"] == ["00004"]  # sorted 00000, 00004, 00012: every 3rd from the 2nd
+    assert meta["train_tasks"] + meta["val_tasks"] == 4 and not any(t.startswith("00004") for t in meta["val_task_ids"])
+    # the other folds: the shipped weights, told which template they left out
+    ck = torch.load(MODELS / "phyre" / "nff.pt", weights_only=True)
+    folds = {"00004": str(ckpt)}
+    for t in ("00000", "00012"):
+        torch.save({**ck, "meta": {"held_out_templates": [t]}}, tmp_path / f"{t}.pt")
+        folds[t] = str(tmp_path / f"{t}.pt")
+    shards = [small.shard(i) for i in range(len(small))]
+    traj, bank, tasks = states_from_shards(shards, 1.0)
+    got = api.unseen_predictions(list(folds.values()), traj, bank, tasks)
+    for t, c in folds.items():
+        rows = torch.tensor([s for s, task in enumerate(tasks) if task.startswith(t)])
+        want = api.predicted_rollouts(load_model(c).eval(), traj.select(rows), bank)
+        torch.testing.assert_close(got.q[rows], want.q)
+    assert not torch.equal(got.q, api.predicted_rollouts(load_model(folds["00000"]).eval(), traj, bank).q)
+    cexp = api.ClassifierExperiment(model_config={"dim": 16, "depth": 1, "heads": 2}, rollouts="unseen",
+                                    nff=",".join(folds.values()), val_tasks=1)
+    cexp.train.epochs, cexp.train.batch_size = 1, 40
+    out = api.train_classifier(small.root, tmp_path / "clf", cexp, progress=False)
+    assert read_checkpoint(out)["meta"]["n_train"] == 3 * 10
+    with pytest.raises(ValueError, match=r"left out template\(s\) \['00012'\]"):
+        api.unseen_predictions([folds["00000"], folds["00004"]], traj, bank, tasks)
+    with pytest.raises(ValueError, match="left out by both"):
+        api.unseen_template_models([folds["00000"], folds["00000"]], tasks)
+    with pytest.raises(ValueError, match="trained on every template"):
+        api.unseen_template_models([str(MODELS / "phyre" / "nff.pt")], tasks)
+    with pytest.raises(ValueError, match="several checkpoints only"):
+        api.ClassifierExperiment(rollouts="nff", nff="a.pt,b.pt")
+    for bad in ("3/3", "1/1", "x"):
+        with pytest.raises(ValueError, match="template_fold"):
+            api.PhyreExperiment(template_fold=bad)
+
+
 def test_binary_metrics_by_hand():
     m = api.binary_metrics(np.array([0.9, 0.8, 0.3, 0.1]), np.array([True, False, True, False]))
     assert m["accuracy"] == 0.5 and m["auc"] == 0.75

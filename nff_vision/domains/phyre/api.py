@@ -35,6 +35,39 @@ class PhyreExperiment(Experiment):
     model: str = "phyre_nff"
     train: TrainConfig = dataclasses.field(default_factory=phyre_train_config)
     val_tasks: int = 2  # tasks per template held out for validation (by task, never by action)
+    # "i/k" (--set experiment.template_fold=i/k): train without the i-th of k groups of the data's templates (sorted, every k-th from the i-th),
+    # so that its predictions of those templates show errors on unseen templates (rollouts="unseen" of the
+    # classifier); "" = every template
+    template_fold: str = ""
+
+    def __post_init__(self) -> None:
+        if self.template_fold:
+            fold_of(self.template_fold)
+
+
+def fold_of(spec: str) -> tuple[int, int]:
+    """``(i, k)`` of a template fold ``"i/k"`` (``0 <= i < k``, ``k >= 2``)."""
+    try:
+        i, k = (int(x) for x in str(spec).split("/"))
+    except ValueError:
+        raise ValueError(f"template_fold={spec!r} must be i/k, e.g. 0/4") from None
+    if not 0 <= i < k or k < 2:
+        raise ValueError(f"template_fold={spec!r}: needs 0 <= i < k and k >= 2")
+    return i, k
+
+
+def template_of(task: str) -> str:
+    """The template id of a phyre task id (``"00012:345"`` → ``"00012"``)."""
+    return task.split(":")[0]
+
+
+def held_out_templates(ds: PhyreDataset, spec: str) -> list[str]:
+    """The templates of ``ds`` that template fold ``spec`` (``"i/k"``) leaves out."""
+    i, k = fold_of(spec)
+    templates = sorted({template_of(e["task"]) for e in ds.entries})
+    if len(templates) < k:
+        raise ValueError(f"template_fold={spec!r}: {ds.root} has only {len(templates)} templates")
+    return templates[i::k]
 
 
 def load_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> PhyreExperiment:
@@ -45,7 +78,7 @@ def split_tasks(ds: PhyreDataset, per_template: int) -> tuple[list[int], list[in
     """Shard indices for training and validation: the last ``per_template`` tasks of each template."""
     by_template: dict[str, list[int]] = {}
     for i, e in enumerate(ds.entries):
-        by_template.setdefault(e["task"].split(":")[0], []).append(i)
+        by_template.setdefault(template_of(e["task"]), []).append(i)
     train, val = [], []
     for idx in by_template.values():
         k = min(per_template, len(idx) - 1) if len(idx) > 1 else 0
@@ -59,15 +92,16 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
     """Trains on a generated dataset (validation on held-out tasks); returns the final checkpoint."""
     ds = PhyreDataset(data_dir)
     tr_idx, val_idx = split_tasks(ds, exp.val_tasks)
-    if shards is not None:
-        tr_idx = [i for i in tr_idx if i in shards]
-        val_idx = [i for i in val_idx if i in shards]
+    held = held_out_templates(ds, exp.template_fold) if exp.template_fold else []
+    keep = lambda i: (shards is None or i in shards) and template_of(ds.entries[i]["task"]) not in held  # noqa: E731
+    tr_idx, val_idx = [i for i in tr_idx if keep(i)], [i for i in val_idx if keep(i)]
     return train_on_shards((ds.shard(i, images=False) for i in tr_idx), out_dir, exp,
                            (ds.shard(i, images=False) for i in val_idx),
                            progress, device, dt=ds.config.stride / 60.0,
                            meta={"data": str(data_dir), "data_digest": ds.digest(), "train_tasks": len(tr_idx),
                                  "val_tasks": len(val_idx),
-                                 "val_task_ids": [ds.entries[i]["task"] for i in val_idx]})
+                                 "val_task_ids": [ds.entries[i]["task"] for i in val_idx],
+                                 "held_out_templates": held})
 
 
 def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, val_shards=(), progress: bool = True,
@@ -247,7 +281,7 @@ def classifier_train_config() -> TrainConfig:
                        velocity_weight=0.0, grad_clip=1.0, checkpoint_every=1)
 
 
-ROLLOUT_SOURCES = ("true", "nff", "both")  # what the classifier can learn from (ClassifierExperiment.rollouts)
+ROLLOUT_SOURCES = ("true", "nff", "both", "unseen")  # what the classifier can learn from (ClassifierExperiment.rollouts)
 
 
 @dataclasses.dataclass
@@ -259,7 +293,9 @@ class ClassifierExperiment(Experiment):
     train: TrainConfig = dataclasses.field(default_factory=classifier_train_config)
     val_tasks: int = 1  # tasks per template held out (the same split rule as the NFF's)
     # which rollouts it learns from: "true" (the real simulator's), "nff" (the NFF checkpoint ``nff``
-    # predicting them from frame 0, as planning shows them), or "both"; the label is always the real one
+    # predicting them from frame 0, as planning shows them), "both", or "unseen": each rollout predicted by
+    # the one of the checkpoints in ``nff`` (comma-separated, each trained with a template_fold) that never
+    # saw its template, as planning on new templates shows them; the label is always the real one
     rollouts: str = "true"
     nff: str = ""
 
@@ -268,6 +304,8 @@ class ClassifierExperiment(Experiment):
             raise ValueError(f"rollouts={self.rollouts!r} must be one of {ROLLOUT_SOURCES}")
         if self.rollouts != "true" and not self.nff:
             raise ValueError(f"rollouts={self.rollouts!r} needs the NFF checkpoint that predicts them (nff)")
+        if self.rollouts != "unseen" and "," in self.nff:
+            raise ValueError(f"nff={self.nff!r}: several checkpoints only with rollouts='unseen'")
 
 
 def load_classifier_experiment(path: str | os.PathLike | None, overrides: list[str] = ()) -> ClassifierExperiment:
@@ -299,13 +337,18 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
         tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
     torch.manual_seed(exp.train.seed)
     dt, k = ds.config.stride / 60.0, classifier_frame_step(ds.config.stride, data_dir)
-    tr, bank, _ = states_from_shards((ds.shard(i, images=False) for i in tr_idx), dt)
-    val = states_from_shards((ds.shard(i, images=False) for i in val_idx), dt, bank)[0] if val_idx else None
+    tr, bank, tr_tasks = states_from_shards((ds.shard(i, images=False) for i in tr_idx), dt)
+    val, _, val_tasks = (states_from_shards((ds.shard(i, images=False) for i in val_idx), dt, bank) if val_idx
+                         else (None, bank, []))
     tr, val = (None if t is None else t.every(k) for t in (tr, val))  # the classifier's frames are 1 s apart
     for t in (tr, val):
         if t is not None:
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
-    if exp.rollouts != "true":
+    if exp.rollouts == "unseen":
+        unseen_template_models(exp.nff.split(","), tr_tasks + val_tasks)  # fails before any rollout
+        tr, val = (None if t is None else unseen_predictions(exp.nff.split(","), t, bank, tasks, device)
+                   for t, tasks in ((tr, tr_tasks), (val, val_tasks)))
+    elif exp.rollouts != "true":
         nff = load_model(exp.nff, device, domain="phyre").eval()
         tr, val = (None if t is None else with_predictions(nff, t, bank, exp.rollouts == "both") for t in (tr, val))
     model = create_model(exp.model, exp.model_config).to(device).attach(bank.build())
@@ -333,6 +376,42 @@ def predicted_rollouts(nff, traj: Trajectories, bank: BankBuilder, batch: int = 
         bad = ~torch.isfinite(pred).flatten(1).all(1)
         pred[bad] = part.q[bad, :1].expand(-1, traj.n_frames, -1, -1)
         q[lo:lo + len(part), :, :n] = pred.to(q.device)
+    return dataclasses.replace(traj, q=q, qd=torch.zeros_like(q))
+
+
+def unseen_template_models(ckpts: list[str], tasks: list[str]) -> dict[str, str]:
+    """For every template of ``tasks``, the one checkpoint of ``ckpts`` whose training left it out (its
+    ``template_fold``, recorded as ``held_out_templates``).
+
+    Raises:
+        ValueError: a checkpoint left no template out, or a template is left out by none or by several.
+    """
+    by_template: dict[str, str] = {}
+    for c in ckpts:
+        held = read_checkpoint(c).get("meta", {}).get("held_out_templates") or []
+        if not held:
+            raise ValueError(f"{c} was trained on every template (train it with template_fold=i/k)")
+        for t in held:
+            if t in by_template:
+                raise ValueError(f"template {t} is left out by both {by_template[t]} and {c}")
+            by_template[t] = c
+    missing = sorted({template_of(t) for t in tasks} - set(by_template))
+    if missing:
+        raise ValueError(f"no checkpoint of {ckpts} left out template(s) {missing}")
+    return by_template
+
+
+@torch.no_grad()
+def unseen_predictions(ckpts: list[str], traj: Trajectories, bank: BankBuilder, tasks: list[str],
+                       device: str = "cpu") -> Trajectories:
+    """``traj`` with each rollout (of task ``tasks[s]``) predicted by the checkpoint of ``ckpts`` that never
+    saw its template (``unseen_template_models``, ``predicted_rollouts``)."""
+    by_template = unseen_template_models(ckpts, tasks)
+    q = traj.q.clone()
+    for c in sorted(set(by_template.values())):
+        idx = torch.tensor([s for s, t in enumerate(tasks) if by_template[template_of(t)] == c], dtype=torch.long)
+        if len(idx):
+            q[idx] = predicted_rollouts(load_model(c, device, domain="phyre").eval(), traj.select(idx), bank).q
     return dataclasses.replace(traj, q=q, qd=torch.zeros_like(q))
 
 
