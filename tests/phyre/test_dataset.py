@@ -118,6 +118,13 @@ def test_dense_rollouts_thinned_to_one_second_are_the_sparse_ones(tmp_path):
     turns = ((thin.q[..., 2] - a.q[..., 2]) / (2 * np.pi * rho))[real]
     torch.testing.assert_close(turns, turns.round(), atol=1e-3, rtol=0)
     assert (turns.round().abs() >= 1).any()  # the sparse frames miss a turn of the rolling ball
+    s, d = sparse.shard(0), dense.shard(0).every(10)  # the shard itself, images included
+    np.testing.assert_array_equal(d.lengths, s.lengths)
+    for r in range(len(s)):
+        n = int(s.lengths[r])
+        np.testing.assert_array_equal(d.images[r, :n], s.images[r, :n])
+        np.testing.assert_allclose(d.poses[r, :n], s.poses[r, :n])
+    assert dense.shard(0).every(1).images.shape[1] == 167
     exp = ClassifierExperiment(model_config={"dim": 16, "depth": 1, "heads": 2}, val_tasks=0)
     exp.train.epochs, exp.train.batch_size = 1, 4
     out = train_classifier(dense.root, tmp_path / "clf", exp, progress=False)  # sees 17 frames 1 s apart

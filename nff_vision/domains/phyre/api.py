@@ -489,7 +489,8 @@ def evaluate_scorers(nff_ckpt, classifier_ckpt, data_dir, shards: list[int] | No
     if held_out:
         shards = held_out_shards(classifier_ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
-    rows = [score_shard(nff, clf, ds.shard(i)) for i in tqdm(shards, desc="score", disable=not progress)]
+    k = classifier_frame_step(ds.config.stride, data_dir)  # dense data: the 1-s frames of its rollouts
+    rows = [score_shard(nff, clf, ds.shard(i).every(k)) for i in tqdm(shards, desc="score", disable=not progress)]
     cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
     res = {}
     for name in ("classifier_true", "classifier_nff", "analytic_true", "analytic_nff"):

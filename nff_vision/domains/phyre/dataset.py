@@ -54,6 +54,7 @@ from .masks import SIZE, ObjectShapes, object_colors, rasterize
 
 FORMAT = 1
 MAX_STEPS = 1000  # phyre simulates at most 1000 steps (60 per second)
+TIME_FIELDS = ("images", "features", "poses", "velocities", "object_masks")  # [K, T, ...]: one row per frame
 SHARD_FIELDS = ("task_id", "actions", "cache_index", "statuses", "lengths", "images", "features", "poses",
                 "velocities", "ball_radius", "scanned")
 GEOMETRY_FIELDS = tuple("scene_" + f for f in ObjectShapes.FIELDS)  # a generated shard's (absent if imported)
@@ -248,6 +249,17 @@ class Shard:
             return np.unpackbits(packed, axis=-1, count=SIZE).astype(bool)
         poses = self.poses[k] if frames is None else self.poses[k][frames]
         return rasterize(self.shapes(k), poses)
+
+    def every(self, k: int) -> "Shard":
+        """Every ``k``-th frame from frame 0, as if recorded at ``k`` times the stride (``lengths`` counting
+        the real frames kept)."""
+        if k < 1:
+            raise ValueError(f"{self.path}: every({k}) needs k >= 1")
+        if k == 1:
+            return self
+        arrays = {n: (v[:, ::k] if n in TIME_FIELDS else v) for n, v in self.arrays.items()}
+        arrays["lengths"] = ((self.lengths.astype(np.int64) - 1) // k + 1).astype(self.lengths.dtype)
+        return Shard(self.path, arrays)
 
     def colors(self) -> np.ndarray:
         """Colour code of each object ``[N]``."""
