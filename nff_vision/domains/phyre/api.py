@@ -17,7 +17,7 @@ from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
 from ...runtime import model_device
-from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays
+from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays, template_of
 from .render import iou, render_rollout
 from .states import SCENE, BankBuilder, is_movable, shard_motion, shard_states, states_from_shards
 
@@ -54,11 +54,6 @@ def fold_of(spec: str) -> tuple[int, int]:
     if not 0 <= i < k or k < 2:
         raise ValueError(f"template_fold={spec!r}: needs 0 <= i < k and k >= 2")
     return i, k
-
-
-def template_of(task: str) -> str:
-    """The template id of a phyre task id (``"00012:345"`` → ``"00012"``)."""
-    return task.split(":")[0]
 
 
 def held_out_templates(ds: PhyreDataset, spec: str) -> list[str]:

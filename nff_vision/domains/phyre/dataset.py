@@ -131,27 +131,38 @@ def action_cache(worker, size: int = 100_000, seed: int = 42, tier: str = "ball"
     return arr
 
 
+def template_of(task: str) -> str:
+    """The template id of a phyre task id (``"00012:345"`` → ``"00012"``)."""
+    return task.split(":")[0]
+
+
+def by_template(tasks) -> dict[str, list[str]]:
+    """``tasks`` grouped by template, in the order given (templates in order of first appearance)."""
+    out: dict[str, list[str]] = {}
+    for t in tasks:
+        out.setdefault(template_of(t), []).append(t)
+    return out
+
+
 def plan_tasks(fold: dict, cfg: GenerateConfig) -> list[str]:
     """The task ids to sample, template by template, from a ``get_fold`` result (train + dev, or test)."""
     pool = sorted(set(fold["train"]) | set(fold["dev"])) if cfg.split == "train" else sorted(fold["test"])
-    by_template: dict[str, list[str]] = {}
-    for t in pool:
-        by_template.setdefault(t.split(":")[0], []).append(t)
+    groups = by_template(pool)
     if cfg.template_ids:
-        unknown = [t for t in cfg.template_ids if t not in by_template]
+        unknown = [t for t in cfg.template_ids if t not in groups]
         if unknown:
             raise ValueError(f"templates {unknown} have no {cfg.split} tasks in {cfg.setup} fold {cfg.fold}; "
-                             f"available: {sorted(by_template)}")
+                             f"available: {sorted(groups)}")
         templates = list(cfg.template_ids)
     else:
-        templates = sorted(by_template)
+        templates = sorted(groups)
         if 0 < cfg.templates < len(templates):
             rng = np.random.default_rng([cfg.seed, 0])
             templates = sorted(rng.choice(templates, cfg.templates, replace=False).tolist())
     tasks = []
     for tpl in templates:
         rng = np.random.default_rng([cfg.seed, int(tpl)])
-        ids = by_template[tpl]
+        ids = groups[tpl]
         k = min(cfg.tasks_per_template, len(ids))
         tasks += sorted(rng.choice(ids, k, replace=False).tolist())
     return tasks

@@ -36,6 +36,7 @@ from ...io import DataFileError, atomic_path, read_npz
 from ...planning.protocol import attempts_in_order, is_solved, logged
 from ...planning.records import RunRecords, parse_shard
 from . import plan
+from .dataset import by_template, template_of
 from .goal import goal_reached
 
 FORMAT = 1
@@ -100,11 +101,8 @@ class Bench:
 
 def choose_tasks(fold: dict, cfg: BenchConfig) -> list[str]:
     """The benchmark's tasks of a ``get_fold`` result, template by template."""
-    per: dict[str, list[str]] = {}
-    for t in sorted(fold["test"]):
-        per.setdefault(t.split(":")[0], []).append(t)
     lo, hi = cfg.skip_per_template, cfg.skip_per_template + cfg.tasks_per_template
-    return [t for group in per.values() for t in group[lo:hi]]
+    return [t for group in by_template(sorted(fold["test"])).values() for t in group[lo:hi]]
 
 
 def build(path: str | Path, cfg: BenchConfig, progress: bool = True) -> Bench:
@@ -275,7 +273,7 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
     firsts = []
     for s, (task, p) in enumerate(zip(bench.tasks, runs)):
         status = bench.task(s)[1]
-        t = templates.setdefault(task.split(":")[0], {"score": [], "y": [], "reached": [], "auccess": []})
+        t = templates.setdefault(template_of(task), {"score": [], "y": [], "reached": [], "auccess": []})
         t["score"].append(np.where(np.isfinite(p[f"score_{scorer}"]), p[f"score_{scorer}"], -1e9))
         t["y"].append(status > 0)
         t["reached"].append(goal_reached(p["gap"], win, tol))

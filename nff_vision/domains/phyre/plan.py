@@ -31,6 +31,7 @@ from ...planning.protocol import MAX_TEST_ATTEMPTS, attempts_in_order
 from ...planning.rankers import best_first, spread_order  # noqa: F401 - plan.best_first, plan.spread_order
 from ...planning.records import RunRecords, parse_shard
 from .api import predict_states
+from .dataset import by_template
 from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
 from .refine import RefineConfig, observed_shard, refine
 from .states import SCENE, BankBuilder, candidate_states, is_movable
@@ -101,10 +102,7 @@ def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
     tasks = sorted(fold["test"])
     if not cfg.tasks_per_template:
         return tasks
-    per: dict[str, list[str]] = {}
-    for t in tasks:
-        per.setdefault(t.split(":")[0], []).append(t)
-    return [t for group in per.values() for t in group[: cfg.tasks_per_template]]
+    return [t for group in by_template(tasks).values() for t in group[: cfg.tasks_per_template]]
 
 
 def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, analytic: str = "touching",
