@@ -35,9 +35,9 @@ class PhyreExperiment(Experiment):
     model: str = "phyre_nff"
     train: TrainConfig = dataclasses.field(default_factory=phyre_train_config)
     val_tasks: int = 2  # tasks per template held out for validation (by task, never by action)
-    # "i/k" (--set experiment.template_fold=i/k): train without the i-th of k groups of the data's templates (sorted, every k-th from the i-th),
-    # so that its predictions of those templates show errors on unseen templates (rollouts="unseen" of the
-    # classifier); "" = every template
+    # "i/k" (--set experiment.template_fold=i/k): train without the i-th of k groups of the data's templates
+    # (sorted, every k-th from the i-th), so that its predictions of those templates show the errors of
+    # unseen templates (the classifier's rollouts="unseen"); "" = every template
     template_fold: str = ""
 
     def __post_init__(self) -> None:
