@@ -60,15 +60,25 @@ def ranked_attempts(scores: dict[str, np.ndarray], summary: np.ndarray, submit: 
     return attempts
 
 
-def summarize(tasks: Sequence[str], logs: dict[str, Sequence[Sequence[int]]]) -> dict[str, dict[str, float]]:
+def summarize(tasks: Sequence[str], logs: dict[str, Sequence[Sequence[int]]]) -> dict[str, dict]:
     """Per ranking, from each task's valid attempts (``logs[name][k]`` the statuses of ``tasks[k]``, in
-    order): AUCCESS, the share solved within 100 and at the first attempt (percent) and attempts per task."""
+    order): AUCCESS, the share solved within 100 and at the first attempt (percent), attempts per task, and
+    each task's own AUCCESS (``per_task_auccess``, whose mean is the AUCCESS: what ``paired`` compares)."""
     out = {}
     for name, per_task in logs.items():
         ev = logged(tasks, per_task)
         out[name] = {"auccess": 100 * ev.get_auccess(), "solved_at_100": 100 * ev.solved_within(MAX_TEST_ATTEMPTS),
-                     "solved_at_1": 100 * ev.solved_within(1), "attempts_per_task": ev.attempts_per_task()}
+                     "solved_at_1": 100 * ev.solved_within(1), "attempts_per_task": ev.attempts_per_task(),
+                     "per_task_auccess": [100 * logged([t], [log]).get_auccess() for t, log in zip(tasks, per_task)]}
     return out
+
+
+def paired(a: Sequence[float], b: Sequence[float]) -> dict[str, float]:
+    """``a - b`` over the same tasks (each one's AUCCESS under two rankings): mean, standard error, tasks
+    ahead and behind."""
+    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    return {"mean": float(d.mean()), "se": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan"),
+            "ahead": int((d > 0).sum()), "behind": int((d < 0).sum())}
 
 
 VARIANTS = ("refined", "fixed", "random")

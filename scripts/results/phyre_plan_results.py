@@ -21,6 +21,7 @@ from nff_vision.core.checkpoint import read_checkpoint
 from nff_vision.domains.phyre import api, plan
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.io import atomic_path, write_json
+from nff_vision.planning.planners import paired
 from nff_vision.report import cached_json, machine, named_runs, peak_rss_gib, replace_section
 from nff_vision.runtime import configure
 
@@ -64,6 +65,17 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
                      f"{r['solved_at_100']:.1f} |")
     lines.append(f"| paper, {SETUP_WORDS[setup][0].lower()} fold {fold} (all test tasks, 10,000 candidates) | "
                  + "; ".join(f"{k} {v}" for k, v in PAPER[setup].items()) + " | | | |")
+    return "\n".join(lines)
+
+
+def paired_table(res: dict) -> str:
+    """Paired differences over the plan's tasks (each task's AUCCESS under two rankings of the same
+    candidates), ± their standard error."""
+    lines = ["| difference (same tasks and candidates) | paired ± SE | tasks ahead / behind |", "| --- | --- | --- |"]
+    for a, b in (("classifier", "analytic"), ("analytic", "random"), ("classifier", "random")):
+        if a in res and b in res:
+            d = paired(res[a]["per_task_auccess"], res[b]["per_task_auccess"])
+            lines.append(f"| {a} − {b} | {d['mean']:+.2f} ± {d['se']:.2f} | {d['ahead']} / {d['behind']} |")
     return "\n".join(lines)
 
 
@@ -141,6 +153,8 @@ same run. {res['wall_s_per_task']:.1f} s per task on this machine, {res['score_s
 predicting and scoring{'' if rss_p is None else f'; peak memory {rss_p:.2f} GiB'}.
 
 {plan_table(res, extra)}
+
+{paired_table(res)}
 
 {prediction_line(ev, args.test_data)}
 

@@ -80,7 +80,7 @@ def test_report_per_template_and_paired_differences_by_hand(built):
     worst = [{**p, "score_analytic": -bench.task(s)[1].astype(float)} for s, p in enumerate(runs)]
     assert devbench.report(bench, worst)["roc_auc"] == 0.0
     assert 0.0 < a["roc_auc"] < 1.0
-    d = devbench.paired(np.array([1.0, 2.0, 3.0]), np.array([0.0, 2.0, 5.0]))
+    d = devbench.paired(np.array([1.0, 2.0, 3.0]), np.array([0.0, 2.0, 5.0]))  # planning.planners.paired
     assert d["mean"] == pytest.approx(-1 / 3) and (d["ahead"], d["behind"]) == (1, 1)
     assert d["se"] == pytest.approx(np.std([1.0, 0.0, -2.0], ddof=1) / np.sqrt(3))
 

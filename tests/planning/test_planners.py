@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
-from nff_vision.planning.planners import (cumulative, interactive_trial, ranked_attempts, refined_attempts,
-                                          summarize)
+from nff_vision.planning.planners import (cumulative, interactive_trial, paired, ranked_attempts,
+                                          refined_attempts, summarize)
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS
 
 SOLVED, FAILED = 1, -1
@@ -77,6 +77,11 @@ def test_summarize_counts_auccess_as_the_protocol_weights_attempts():
     assert res["a"]["attempts_per_task"] == 50.5
     # b: half solved at 1, all from 2 on: 100 * (1 - 0.5 * w_1 / sum w), w_1 = ln 2, sum w = ln 101
     assert math.isclose(res["b"]["auccess"], 100 * (1 - 0.5 * math.log(2) / math.log(101)))
+    # each task's own AUCCESS: 100 solved at 1, 0 never solved; their mean is the AUCCESS
+    assert res["a"]["per_task_auccess"] == [100.0, 0.0]
+    assert math.isclose(float(np.mean(res["b"]["per_task_auccess"])), res["b"]["auccess"])
+    d = paired(res["b"]["per_task_auccess"], res["a"]["per_task_auccess"])  # b - a: behind on t0, ahead on t1
+    assert (d["ahead"], d["behind"]) == (1, 1) and math.isclose(d["mean"], res["b"]["auccess"] - res["a"]["auccess"])
 
 
 def test_interactive_trial_refines_only_the_refined_variant_after_its_failures():

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ...io import DataFileError, atomic_path, read_npz
+from ...planning.planners import paired
 from ...planning.protocol import attempts_in_order, is_solved, logged
 from ...planning.records import RunRecords, parse_shard
 from . import plan
@@ -251,13 +252,6 @@ def first_solving(status: np.ndarray, order: np.ndarray) -> int | None:
 def per_task(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> np.ndarray:
     """``[S]`` each task's AUCCESS under the planned order of a scored run."""
     return np.array([task_auccess(bench.task(s)[1], planned_order(p, scorer, spread)) for s, p in enumerate(runs)])
-
-
-def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
-    """``a - b`` over tasks: mean, standard error, tasks ahead and behind."""
-    d = np.asarray(a) - np.asarray(b)
-    return {"mean": float(d.mean()), "se": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan"),
-            "ahead": int((d > 0).sum()), "behind": int((d < 0).sum())}
 
 
 def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> dict:
