@@ -36,7 +36,8 @@ SCORER_SETS = {"ball_cross_template": ("within-template", "cross-template"),
                "ball_within_template": ("within-template, held-out training tasks", "within-template, test tasks")}
 ANALYTIC_WORDS = {"touching": "reached goals first, by frames touching",
                   "margin": "deepest overlap first"}
-ROLLOUT_WORDS = {"true": "real rollouts", "nff": "NFF-predicted rollouts", "both": "real and NFF-predicted rollouts"}
+ROLLOUT_WORDS = {"true": "real rollouts", "nff": "NFF-predicted rollouts", "both": "real and NFF-predicted rollouts",
+                 "unseen": "rollouts predicted by NFFs that never saw their template"}
 NAMES = {"random": "random order of the same candidates", "analytic": "NFF rollouts + analytic goal scorer",
          "classifier": "NFF rollouts + rollout classifier"}
 
@@ -169,7 +170,9 @@ def card(args, scores: dict, rss: float | None) -> str:
     limits = {"true": "trained on real rollouts only; applied to the NFF's predicted rollouts, whose long-horizon "
                       "errors (see the NFF's card) it has never seen",
               "nff": "it knows the outcome only through the NFF named above; with another NFF, retrain it",
-              "both": "half of what it saw is the NFF named above predicting; with another NFF, retrain it"}[source]
+              "both": "half of what it saw is the NFF named above predicting; with another NFF, retrain it",
+              "unseen": "it learned the errors of the template-fold NFFs named above on templates they never saw, "
+                        "and reads the planning NFF's rollouts of new templates as such"}[source]
     return f"""# Model card: PHYRE rollout classifier (`{args.classifier}`)
 
 - **What it is**: `phyre_classifier` — TimeSformer-style success classifier built from timm `Block`s:
