@@ -88,6 +88,11 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
     ds = PhyreDataset(data_dir)
     tr_idx, val_idx = split_tasks(ds, exp.val_tasks)
     held = held_out_templates(ds, exp.template_fold) if exp.template_fold else []
+    last = Path(out_dir) / "last.pt"
+    was = read_checkpoint(last).get("meta", {}).get("held_out_templates", []) if last.exists() else held
+    if was != held:
+        raise ValueError(f"{last} belongs to a run that left out templates {was}, this one leaves out {held}: "
+                         "resume it with its template_fold, or train into a new --out directory")
     keep = lambda i: (shards is None or i in shards) and template_of(ds.entries[i]["task"]) not in held  # noqa: E731
     tr_idx, val_idx = [i for i in tr_idx if keep(i)], [i for i in val_idx if keep(i)]
     return train_on_shards((ds.shard(i, images=False) for i in tr_idx), out_dir, exp,
