@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 from pathlib import Path
 
 from nff_vision.core.checkpoint import read_checkpoint
@@ -69,14 +70,20 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
     return "\n".join(lines)
 
 
-def paired_table(res: dict) -> str:
+def paired_table(res: dict, against: list[tuple[str, dict]] = ()) -> str:
     """Paired differences over the plan's tasks (each task's AUCCESS under two rankings of the same
-    candidates), ± their standard error."""
+    candidates), ± their standard error; then this plan's rankings against those of each ``against`` plan
+    (label, ``plan.merge`` of other models on the same tasks and candidates)."""
     lines = ["| difference (same tasks and candidates) | paired ± SE | tasks ahead / behind |", "| --- | --- | --- |"]
-    for a, b in (("classifier", "analytic"), ("analytic", "random"), ("classifier", "random")):
-        if a in res and b in res:
-            d = paired(res[a]["per_task_auccess"], res[b]["per_task_auccess"])
-            lines.append(f"| {a} − {b} | {d['mean']:+.2f} ± {d['se']:.2f} | {d['ahead']} / {d['behind']} |")
+    pairs = [(a, res, b, res, b) for a, b in (("classifier", "analytic"), ("analytic", "random"),
+                                              ("classifier", "random"))]
+    for label, other in against:
+        pairs += [(a, res, b, other, f"{b} of {label}") for a, b in (("analytic", "analytic"),
+                  ("classifier", "classifier"), ("analytic", "classifier"), ("classifier", "analytic"))]
+    for a, ra, b, rb, name in pairs:
+        if a in ra and b in rb:
+            d = paired(ra[a]["per_task_auccess"], rb[b]["per_task_auccess"])
+            lines.append(f"| {a} − {name} | {d['mean']:+.2f} ± {d['se']:.2f} | {d['ahead']} / {d['behind']} |")
     return "\n".join(lines)
 
 
@@ -94,6 +101,29 @@ def other_classifiers(specs: list[str], res: dict, worker) -> list[tuple[str, di
         rows.append((f"NFF rollouts + rollout classifier trained on {ROLLOUT_WORDS[source]} (`{ckpt}`, plan "
                      f"`{plan_dir}`)", other["classifier"]))
     return rows
+
+
+def planned_tasks(plan_dir: str) -> list[str]:
+    return json.loads((Path(plan_dir) / "plan.json").read_text())["tasks"]
+
+
+def other_plans(dirs: list[str], main_dir: str, res: dict, worker) -> list[tuple[str, dict]]:
+    """``--against PLAN`` runs: plans of other models (NFF or classifier) on the same tasks, candidates and
+    settings as ``main_dir``'s, as (label naming their models' sha256, merged results); their random orders
+    must repeat the main plan's."""
+    out = []
+    for plan_dir in dirs:
+        other = plan.merge(plan_dir, worker)
+        if (plan.made_with(other["config"]) != plan.made_with(res["config"])
+                or planned_tasks(plan_dir) != planned_tasks(main_dir)):
+            raise SystemExit(f"--against {plan_dir}: not a plan of the same tasks and settings as the main one "
+                             f"(config {other['config']} vs {res['config']})")
+        if other["random"]["auccess"] != res["random"]["auccess"]:
+            raise SystemExit(f"--against {plan_dir}: its random order gives {other['random']['auccess']:.2f}, the main "
+                             f"plan's {res['random']['auccess']:.2f}: not the same candidates")
+        other["models_words"] = ", ".join(f"{k} sha256 {v[:8]}…" for k, v in sorted(other["models"].items()))
+        out.append((f"plan `{plan_dir}`", other))
+    return out
 
 
 def scorer_table(scores: dict) -> str:
@@ -137,11 +167,13 @@ def spread_words(cfg: dict) -> str:
             f"{r:g} of it go behind the others)") if r else ""
 
 
-def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=()) -> str:
+def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=(), against=()) -> str:
     cfg = res["config"]
     tpt = cfg["tasks_per_template"]
     name, templates = SETUP_WORDS[cfg["setup"]]
     which = "all test tasks" if not tpt else f"the first {tpt} test tasks of each of {templates}"
+    rows = list(extra) + [(f"{NAMES[k]}, {label} ({r['models_words']})", r[k]) for label, r in against
+                          for k in ("analytic", "classifier") if k in r]
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
 `nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""}{f" --touch-tolerance-px {cfg['touch_tolerance_px']:g} --touch-window {cfg['touch_window']}" if "touch_window" in cfg else ""} --out {args.plan}`
@@ -153,9 +185,9 @@ the real simulator until solved or 100 valid attempts. All rankings see the same
 same run. {res['wall_s_per_task']:.1f} s per task on this machine, {res['score_s_per_task']:.1f} s of it
 predicting and scoring{'' if rss_p is None else f'; peak memory {rss_p:.2f} GiB'}.
 
-{plan_table(res, extra)}
+{plan_table(res, rows)}
 
-{paired_table(res)}
+{paired_table(res, against)}
 
 {prediction_line(ev, args.test_data)}
 
@@ -207,18 +239,21 @@ def main() -> None:
                                            "--out runs/phyre_classifier", help="how the classifier was trained (card)")
     ap.add_argument("--also", nargs="*", default=[], metavar="CLASSIFIER=PLAN",
                     help="other classifiers' plans of the same tasks, as extra rows")
+    ap.add_argument("--against", nargs="*", default=[], metavar="PLAN",
+                    help="plans of other models on the same tasks and candidates: their rows, and paired differences")
     ap.add_argument("--reuse", action="store_true",
                     help="reuse out/scorers.json and out/evaluate.json if newer than the classifier and the NFF")
     args = ap.parse_args()
     args.cmd = (f"python scripts/results/phyre_plan_results.py --plan {args.plan} --nff {args.nff} --classifier {args.classifier} "
                 f"--data {args.data} --test-data {args.test_data}"
                 + ("" if args.section == "phyre-plan" else f" --section {args.section}")
-                + "".join(f" --also {a}" for a in args.also))
+                + "".join(f" --also {a}" for a in args.also) + "".join(f" --against {a}" for a in args.against))
     out = Path(args.out or f"out/results/{args.section.replace('-', '_')}")
     out.mkdir(parents=True, exist_ok=True)
     with PhyreWorker() as w:
         res = plan.merge(args.plan, w)
         extra = other_classifiers(args.also, res, w)
+        against = other_plans(args.against, args.plan, res, w)
     write_json(out / "plan.json", res)
     held, test = SCORER_SETS[res["config"]["setup"]]
     scores = cached_json(out / "scorers.json", args.reuse, args.classifier, lambda: {
@@ -228,7 +263,7 @@ def main() -> None:
     ev = cached_json(out / "evaluate.json", args.reuse, args.nff, lambda: api.evaluate(args.nff, args.test_data))
     rss_c = peak_rss_gib(args.classifier_log)
     rss_p = max((r for r in map(peak_rss_gib, args.plan_log) if r is not None), default=None)
-    block = render(res, scores, ev, args, rss_c, rss_p, extra)
+    block = render(res, scores, ev, args, rss_c, rss_p, extra, against)
     print(block)
     replace_section(args.results, args.section, block)
     print(f"updated {args.results}")
