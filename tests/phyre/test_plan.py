@@ -2,6 +2,7 @@
 AUCCESS of ranked submissions, and sharded runs."""
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from nff_vision.core.registry import create_model
 from nff_vision.core.train import fit
 from nff_vision.domains.phyre import api, plan
 from nff_vision.domains.phyre.bridge import PhyreWorker
-from nff_vision.domains.phyre.classifier import ClassifierConfig
+from nff_vision.domains.phyre.classifier import ClassifierConfig, rank_loss
 from nff_vision.domains.phyre.dataset import GenerateConfig, action_cache, generate
 from nff_vision.domains.phyre.frames import FrameRenderer
 from nff_vision.domains.phyre.goal import goal_gap, goal_reached
@@ -226,14 +227,16 @@ def test_frames_render_the_masks_at_low_resolution(small):
             assert err < 0.2  # coverage agrees up to the bilinear blur of the outline
 
 
-def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
+@pytest.mark.parametrize("rank_weight", [0.0, 1.0])
+def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path, rank_weight):
     torch.manual_seed(0)
     traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)], 1.0)
     traj.length.fill_(traj.q.shape[1])
-    cfg = ClassifierConfig(dim=32, depth=1, heads=2, dropout=0.0)
+    cfg = ClassifierConfig(dim=32, depth=1, heads=2, dropout=0.0, rank_weight=rank_weight)
     model = create_model("phyre_classifier", cfg).attach(bank.build())
     train_cfg = api.classifier_train_config()
     train_cfg.epochs, train_cfg.batch_size, train_cfg.lr, train_cfg.checkpoint_every = 150, 20, 3e-3, 150
+    train_cfg.group = "task" if rank_weight else ""
     fit(model, traj, train_cfg, tmp_path, progress=False, loss_fn=api.classifier_loss)
     model.eval()
     with torch.no_grad():
@@ -241,6 +244,24 @@ def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
     assert ((p > 0.5) == (traj.ctx["status"] > 0)).float().mean() == 1.0
     m = api.binary_metrics(p.numpy(), traj.ctx["status"].numpy() > 0)
     assert m["accuracy"] == 1.0 and m["auc"] == 1.0 and m["n"] == 20
+
+
+def test_rank_loss_pairs_only_solving_and_failing_rollouts_of_one_task():
+    logit = torch.tensor([2.0, 0.0, 1.0, -1.0, 5.0], requires_grad=True)
+    solved = torch.tensor([True, False, True, False, True])
+    task = torch.tensor([0, 0, 1, 1, 2])  # task 2 has no failing rollout: no pair
+    loss = rank_loss(logit, solved, task)
+    assert loss.item() == pytest.approx(math.log1p(math.exp(-2.0)))  # both pairs have margin 2
+    loss.backward()
+    assert logit.grad[4] == 0 and logit.grad[0] < 0 < logit.grad[1]  # it raises the solved, lowers the failed
+    offset = torch.tensor([3.0, 3.0, -7.0, -7.0, 0.0])  # a constant per task: the order within each task stays
+    assert rank_loss(logit.detach() + offset, solved, task).item() == pytest.approx(loss.item())
+    swapped = rank_loss(torch.tensor([0.0, 2.0, -1.0, 1.0, 5.0]), solved, task)
+    assert swapped.item() == pytest.approx(math.log1p(math.exp(2.0)))
+    empty = torch.zeros(3, requires_grad=True)
+    none = rank_loss(empty, torch.tensor([True, True, False]), torch.tensor([0, 0, 1]))
+    none.backward()
+    assert none.item() == 0 and empty.grad is not None
 
 
 def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):

@@ -33,12 +33,19 @@ class ClassifierConfig:
     heads: int = 4
     mlp_ratio: float = 2.0
     dropout: float = 0.1
+    # weight of a ranking term in the loss, beside the BCE: the mean over every pair of a solving and a failing
+    # rollout of the same task (ctx["task"]) in a batch of softplus(-(logit_solved - logit_failed)). Planning
+    # only orders the candidates of one task, which the BCE over many tasks rewards no more than telling easy
+    # tasks from hard ones. Train with train.group=task so a task's rollouts share a batch. 0 = BCE only.
+    rank_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.resolution % self.patch:
             raise ValueError(f"resolution {self.resolution} is not a multiple of patch {self.patch}")
         if self.dim % self.heads:
             raise ValueError(f"dim {self.dim} is not a multiple of heads {self.heads}")
+        if self.rank_weight < 0:
+            raise ValueError(f"rank_weight {self.rank_weight} must be >= 0")
 
     @property
     def seen_frames(self) -> int:
@@ -113,14 +120,19 @@ class RolloutClassifier(nn.Module):
             raise RuntimeError("no mask bank attached: call classifier.attach(bank) first")
 
     def loss(self, batch: Trajectories) -> torch.Tensor:
-        """Binary cross-entropy against ``ctx['status']`` (1 solved); in training, each rollout is mirrored
-        left-right with probability 1/2 (gravity is vertical, so a mirrored rollout has the same outcome)."""
+        """Binary cross-entropy against ``ctx['status']`` (1 solved), plus ``rank_weight`` times
+        ``rank_loss``; in training, each rollout is mirrored left-right with probability 1/2 (gravity is
+        vertical, so a mirrored rollout has the same outcome)."""
         x = self.frames(batch.q, batch.ctx, batch.valid)
         if self.training:
             flip = torch.rand(len(x), device=x.device) < 0.5
             x = torch.where(flip[:, None, None, None, None], x.flip(-1), x)
-        y = (batch.ctx["status"] > 0).float()
-        return nn.functional.binary_cross_entropy_with_logits(self(x), y)
+        solved = batch.ctx["status"] > 0
+        logit = self(x)
+        loss = nn.functional.binary_cross_entropy_with_logits(logit, solved.float())
+        if self.cfg.rank_weight:
+            loss = loss + self.cfg.rank_weight * rank_loss(logit, solved, batch.ctx["task"])
+        return loss
 
     def select(self, frames: torch.Tensor) -> torch.Tensor:
         """Every ``frame_stride``-th frame of full rollouts ``[B, frames, ...]`` (frames or states)."""
@@ -138,6 +150,14 @@ class RolloutClassifier(nn.Module):
         for blk in self.blocks:
             x, cls = blk(x, cls)
         return self.head(self.norm(cls))[:, 0]
+
+
+def rank_loss(logit: torch.Tensor, solved: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    """Mean of ``softplus(-(logit[i] - logit[j]))`` over the pairs (i solved, j not) of the same task:
+    logits ``[B]``, solved (bool) and task ids ``[B]``; zero (with a gradient) when the batch has no pair."""
+    pair = solved[:, None] & ~solved[None, :] & (task[:, None] == task[None, :])  # [B, B]
+    margin = logit[:, None] - logit[None, :]
+    return nn.functional.softplus(-margin[pair]).mean() if pair.any() else logit.sum() * 0
 
 
 @register_model("phyre_classifier", ClassifierConfig, domain="phyre")
