@@ -227,16 +227,31 @@ def test_frames_render_the_masks_at_low_resolution(small):
             assert err < 0.2  # coverage agrees up to the bilinear blur of the outline
 
 
-@pytest.mark.parametrize("rank_weight", [0.0, 1.0])
-def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path, rank_weight):
+def test_classifier_loss_adds_the_weighted_ranking_term(small):
+    traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)], 1.0)
+    traj.length.fill_(traj.q.shape[1])
+    solved = traj.ctx["status"] > 0
+    torch.manual_seed(0)
+    model = create_model("phyre_classifier", ClassifierConfig(dim=32, depth=1, heads=2, rank_weight=0.5))
+    model.attach(bank.build()).eval()
+    with torch.no_grad():
+        logit = model(model.frames(traj.q, traj.ctx, traj.valid))
+        bce = torch.nn.functional.binary_cross_entropy_with_logits(logit, solved.float())
+        rank = rank_loss(logit, solved, traj.ctx["task"])
+        assert rank > 0  # the two shards' tasks each hold solving and failing rollouts
+        assert model.loss(traj).item() == pytest.approx((bce + 0.5 * rank).item(), rel=1e-6)
+    with pytest.raises(ValueError, match="rank_weight"):
+        ClassifierConfig(rank_weight=-1.0)
+
+
+def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
     torch.manual_seed(0)
     traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)], 1.0)
     traj.length.fill_(traj.q.shape[1])
-    cfg = ClassifierConfig(dim=32, depth=1, heads=2, dropout=0.0, rank_weight=rank_weight)
+    cfg = ClassifierConfig(dim=32, depth=1, heads=2, dropout=0.0)
     model = create_model("phyre_classifier", cfg).attach(bank.build())
     train_cfg = api.classifier_train_config()
     train_cfg.epochs, train_cfg.batch_size, train_cfg.lr, train_cfg.checkpoint_every = 150, 20, 3e-3, 150
-    train_cfg.group = "task" if rank_weight else ""
     fit(model, traj, train_cfg, tmp_path, progress=False, loss_fn=api.classifier_loss)
     model.eval()
     with torch.no_grad():
