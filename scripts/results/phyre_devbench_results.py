@@ -80,8 +80,10 @@ def main() -> None:
                      if peak else f"- {name}: no time log")
     lines += ["", devbench.format_report(res)]
     if a.roc_auc:
-        lines += ["", "| run | scorer | ROC AUC, every candidate of every task pooled |", "| --- | --- | --- |",
-                  *[f"| {n} | {r['scorer']} | {r['roc_auc']:.3f} |" for n, r in res["runs"].items()]]
+        lines += ["", "| run | scorer | ROC AUC, every candidate of every task pooled | ROC AUC within a task, mean over "
+                  "the tasks with both outcomes |", "| --- | --- | --- | --- |",
+                  *[f"| {n} | {r['scorer']} | {r['roc_auc']:.3f} | {r['roc_auc_task_mean']:.3f} ({r['roc_auc_tasks']} tasks) |"
+                    for n, r in res["runs"].items()]]
     pairs = [tuple(p.split(":", 1)) for p in a.pair]
     if pairs:
         lines += ["", devbench.paired_table(res, pairs)]

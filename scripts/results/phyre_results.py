@@ -104,6 +104,8 @@ def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | Non
     mc = ck["model_config"]
     setup = PhyreDataset(ck["meta"]["data"]).config if Path(ck["meta"]["data"]).exists() else None
     where = f"{setup.setup} fold {setup.fold}" if setup else f"`{ck['meta']['data']}`"
+    stride = setup.stride if setup else 60  # a card written without the data: the default recording
+    recorded = f"stride {stride} (frames {stride / 60:g} s apart)"
     return f"""# Model card: PHYRE vision Neural Force Field (`{ckpt}`)
 
 - **What it is**: `phyre_nff` — every object a rigid body; its 256×256 mask enters as a sparse-conv
@@ -114,7 +116,7 @@ def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | Non
   the contact point ({contact_words(mc)}), plus a free torque; gravity is learned.
   {mc['integrator']['method'].capitalize()} at {mc['integrator']['step_size']} s.
 - **Data**: the real phyre simulator, {where} (train + dev tasks), {per_task(ck)} rollouts
-  per task at stride 60 (frames 1 s apart), half solved where possible. `nff phyre generate`.
+  per task at {recorded}, half solved where possible. `nff phyre generate`.
 - **Training**: `{train_cmd}` — {training_line(ck, rss)}.
 - **Metrics** (`{cmd}`; centre error in px and mask IoU at t seconds, "nothing moves" in brackets):
 

@@ -19,7 +19,7 @@ import datetime
 import numpy as np
 from tqdm import tqdm
 
-from nff_vision.domains.phyre.api import classifier_frame_step
+from nff_vision.domains.phyre.api import one_second_step
 from nff_vision.domains.phyre.dataset import PhyreDataset
 from nff_vision.domains.phyre.states import disc_radii, is_movable
 from nff_vision.report import machine, replace_section
@@ -42,7 +42,7 @@ def one_second_turns(shard, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def measure(data: str) -> dict:
     ds = PhyreDataset(data)
-    k = classifier_frame_step(ds.config.stride, data)
+    k = one_second_step(ds.config.stride, data)
     if k == 1:
         raise SystemExit(f"{data}: recorded at stride {ds.config.stride}, 1 s apart already; this needs dense frames")
     rows = {"discs": [0, 0, 0, 0, 0.0], "other objects": [0, 0, 0, 0, 0.0]}  # steps, aliased, rollouts, any, max

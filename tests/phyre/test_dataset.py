@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from nff_vision.core.checkpoint import read_checkpoint
-from nff_vision.domains.phyre.api import ClassifierExperiment, classifier_frame_step, train_classifier
+from nff_vision.domains.phyre.api import ClassifierExperiment, evaluate, one_second_step, train_classifier
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import GenerateConfig, PhyreDataset, action_cache, generate, plan_tasks
 from nff_vision.domains.phyre.states import states_from_shards
@@ -108,7 +108,7 @@ def test_dense_rollouts_thinned_to_one_second_are_the_sparse_ones(tmp_path):
     a, bank = states_from_shards([sparse.shard(0, images=False)], 1.0)[:2]
     b = states_from_shards([dense.shard(0, images=False)], 0.1)[0]
     assert b.n_frames == 167 and (a.length < 17).any()  # some rollouts solve before the 17th second
-    thin = b.every(classifier_frame_step(6, dense.root))
+    thin = b.every(one_second_step(6, dense.root))
     assert thin.dt == pytest.approx(1.0) and thin.q.shape == a.q.shape
     torch.testing.assert_close(thin.length, a.length)
     real = torch.arange(17)[None, :] < a.length[:, None]  # [S, T]; padding repeats each one's last frame
@@ -125,12 +125,16 @@ def test_dense_rollouts_thinned_to_one_second_are_the_sparse_ones(tmp_path):
         np.testing.assert_array_equal(d.images[r, :n], s.images[r, :n])
         np.testing.assert_allclose(d.poses[r, :n], s.poses[r, :n])
     assert dense.shard(0).every(1).images.shape[1] == 167
+    ckpt = MODELS / "phyre" / "nff.pt"  # the prediction metrics read dense data at the 1-s frames too
+    want, got = (evaluate(ckpt, ds.root, progress=False) for ds in (sparse, dense))
+    for key in ("center_err_median", "center_err_static_median", "iou", "iou_static"):
+        np.testing.assert_allclose(got[key], want[key], rtol=1e-5, atol=1e-6)
     exp = ClassifierExperiment(model_config={"dim": 16, "depth": 1, "heads": 2}, val_tasks=0)
     exp.train.epochs, exp.train.batch_size = 1, 4
     out = train_classifier(dense.root, tmp_path / "clf", exp, progress=False)  # sees 17 frames 1 s apart
     assert read_checkpoint(out)["meta"]["n_train"] == 4
-    with pytest.raises(ValueError, match="stride 7 does not divide 60"):
-        classifier_frame_step(7, "data/x")
+    with pytest.raises(ValueError, match="divides 60, not 7"):
+        one_second_step(7, "data/x")
 
 
 def test_killed_generation_resumes_to_identical_bytes(tiny, tmp_path):

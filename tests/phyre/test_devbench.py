@@ -80,6 +80,12 @@ def test_report_per_template_and_paired_differences_by_hand(built):
     worst = [{**p, "score_analytic": -bench.task(s)[1].astype(float)} for s, p in enumerate(runs)]
     assert devbench.report(bench, worst)["roc_auc"] == 0.0
     assert 0.0 < a["roc_auc"] < 1.0
+    # right within every task, but the task offsets mix solving candidates of one task below failing ones of
+    # another: only the pooled ROC AUC minds
+    offset = [{**p, "score_analytic": bench.task(s)[1] - 10.0 * s} for s, p in enumerate(runs)]
+    r = devbench.report(bench, offset)
+    assert r["roc_auc_tasks"] >= 2 and r["roc_auc_task_mean"] == 1.0 and r["roc_auc"] < 1.0
+    assert r["auccess"] == devbench.report(bench, oracle)["auccess"]
     d = devbench.paired(np.array([1.0, 2.0, 3.0]), np.array([0.0, 2.0, 5.0]))  # planning.planners.paired
     assert d["mean"] == pytest.approx(-1 / 3) and (d["ahead"], d["behind"]) == (1, 1)
     assert d["se"] == pytest.approx(np.std([1.0, 0.0, -2.0], ddof=1) / np.sqrt(3))

@@ -242,7 +242,8 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[
     if held_out:
         shards = held_out_shards(ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
-    rows = [evaluate_shard(model, ds.shard(i)) for i in tqdm(shards, desc="evaluate", disable=not progress)]
+    k = one_second_step(ds.config.stride, data_dir)  # dense data: the 1-s frames the model predicts
+    rows = [evaluate_shard(model, ds.shard(i).every(k)) for i in tqdm(shards, desc="evaluate", disable=not progress)]
     cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}  # [rollouts, T]
     res = {k: np.nanmean(v, 0).tolist() for k, v in cat.items()}
     res["center_err_median"] = np.nanmedian(cat["center_err"], 0).tolist()
@@ -317,11 +318,12 @@ def classifier_loss(model, batch, cfg) -> torch.Tensor:
     return model.loss(batch)
 
 
-def classifier_frame_step(stride: int, where: str | os.PathLike) -> int:
-    """How many of a dataset's frames (``stride`` simulator steps apart) make the classifier's 1 s."""
+def one_second_step(stride: int, where: str | os.PathLike) -> int:
+    """How many of a dataset's frames (``stride`` simulator steps apart) make 1 s, the frame interval that
+    planning, the classifier and the prediction metrics read (``Shard.every``)."""
     if stride <= 0 or 60 % stride:
-        raise ValueError(f"{where}: the classifier needs frames 1 s apart (60 simulator steps), and stride "
-                         f"{stride} does not divide 60")
+        raise ValueError(f"{where}: reading frames 1 s apart (60 simulator steps) needs a stride that divides "
+                         f"60, not {stride}")
     return 60 // stride
 
 
@@ -336,7 +338,7 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
     if shards is not None:
         tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
     torch.manual_seed(exp.train.seed)
-    dt, k = ds.config.stride / 60.0, classifier_frame_step(ds.config.stride, data_dir)
+    dt, k = ds.config.stride / 60.0, one_second_step(ds.config.stride, data_dir)
     tr, bank, tr_tasks = states_from_shards((ds.shard(i, images=False) for i in tr_idx), dt)
     val, _, val_tasks = (states_from_shards((ds.shard(i, images=False) for i in val_idx), dt, bank) if val_idx
                          else (None, bank, []))
@@ -489,7 +491,7 @@ def evaluate_scorers(nff_ckpt, classifier_ckpt, data_dir, shards: list[int] | No
     if held_out:
         shards = held_out_shards(classifier_ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
-    k = classifier_frame_step(ds.config.stride, data_dir)  # dense data: the 1-s frames of its rollouts
+    k = one_second_step(ds.config.stride, data_dir)  # dense data: the 1-s frames of its rollouts
     rows = [score_shard(nff, clf, ds.shard(i).every(k)) for i in tqdm(shards, desc="score", disable=not progress)]
     cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
     res = {}

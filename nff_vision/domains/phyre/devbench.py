@@ -255,8 +255,8 @@ def per_task(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: f
 
 
 def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> dict:
-    """AUCCESS of the planned order, ROC AUC of the score (every candidate of every task pooled, and per
-    template), median first solving attempt, the rate of predicted goal contact among real failures and real
+    """AUCCESS of the planned order, ROC AUC of the score (every candidate of every task pooled, per
+    template, and each task's own, averaged over the tasks with both outcomes), median first solving attempt, the rate of predicted goal contact among real failures and real
     solutions, and the predicted overlap."""
     from .api import roc_auc
 
@@ -264,11 +264,13 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
     auc = np.array([task_auccess(bench.task(s)[1], o) for s, o in enumerate(orders)])
     tol, win = plan.PlanConfig.touch_tolerance_px, plan.PlanConfig.touch_window
     templates: dict[str, dict] = {}
-    firsts = []
+    firsts, task_auc = [], []
     for s, (task, p) in enumerate(zip(bench.tasks, runs)):
         status = bench.task(s)[1]
         t = templates.setdefault(template_of(task), {"score": [], "y": [], "reached": [], "auccess": []})
         t["score"].append(np.where(np.isfinite(p[f"score_{scorer}"]), p[f"score_{scorer}"], -1e9))
+        if (status > 0).any() and (status <= 0).any():
+            task_auc.append(roc_auc(t["score"][-1], (status > 0).astype(int)))
         t["y"].append(status > 0)
         t["reached"].append(goal_reached(p["gap"], win, tol))
         t["auccess"].append(auc[s])
@@ -284,6 +286,7 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
     pooled = [np.concatenate([np.concatenate(t[k]) for t in templates.values()]) for k in ("score", "y")]
     out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()),
            "roc_auc": roc_auc(pooled[0], pooled[1].astype(int)),
+           "roc_auc_task_mean": float(np.mean(task_auc)) if task_auc else float("nan"), "roc_auc_tasks": len(task_auc),
            "auccess_se": float(auc.std(ddof=1) / np.sqrt(len(auc))) if len(auc) > 1 else float("nan"),
            "solved_at_100": 100 * len(solved) / len(firsts),
            "first_solving_median": float(np.median(solved)) if solved else float("nan"), "templates": rows}
