@@ -135,8 +135,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="report these scored directories (DIR1+DIR2: the ensemble of those runs, ranked by "
                         "their vote); each after the first also as a paired difference from the first")
     # devbench.SCORERS, spelled out: the CLI imports the domain modules only when a verb runs
-    d.add_argument("--scorer", default="analytic", choices=("analytic", "classifier"),
-                   help="which score --report ranks by (classifier: the runs must have been scored with one)")
+    d.add_argument("--scorer", default="analytic", choices=("analytic", "classifier", "hybrid"),
+                   help="which score --report ranks by (classifier: the runs must have been scored with one; "
+                        "hybrid: the candidates the analytic rule says reach the goal first, each group by the "
+                        "classifier)")
     d.add_argument("--json", default=None, help="write the report here")
     add_device_option(d)
     d.set_defaults(func=_devbench)

@@ -113,6 +113,17 @@ def test_goal_priority_ranks_reached_goals_by_frames_touching_not_by_overlap_dep
             plan.PlanConfig(**bad)
 
 
+def test_the_hybrid_order_puts_predicted_goals_first_and_orders_each_group_by_the_classifier():
+    from nff_vision.domains.phyre.goal import goal_priority, reached_then_classifier
+    gap = np.array([[0.0] * 17, [30.0] * 17, [0.0] * 10 + [40.0] * 7, [1.0] * 17, [np.inf] * 17])
+    analytic = goal_priority(gap)
+    assert list(analytic >= 0) == [True, False, True, True, False]
+    prob = np.array([0.2, 0.99, 0.1, 0.7, 0.95])
+    analytic[4] = -np.inf  # a diverged rollout
+    order = np.argsort(-reached_then_classifier(analytic, prob), kind="stable")
+    assert list(order) == [3, 0, 2, 1, 4]  # reached by probability, then the rest; the diverged one last
+
+
 def test_an_ensemble_ranks_by_its_members_votes_then_by_their_mean_priority():
     from nff_vision.domains.phyre.goal import ensemble_priority, goal_priority
 

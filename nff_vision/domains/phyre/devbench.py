@@ -38,7 +38,7 @@ from ...planning.protocol import attempts_in_order, is_solved, logged
 from ...planning.records import RunRecords, parse_shard
 from . import plan
 from .dataset import by_template, template_of
-from .goal import goal_reached
+from .goal import goal_reached, reached_then_classifier
 
 FORMAT = 1
 FIELDS = ("format", "setup", "fold", "candidates", "tasks", "offsets", "index", "status")
@@ -46,7 +46,8 @@ REPO_DATA = Path(__file__).resolve().parents[3] / "data" / "phyre"
 # the benchmark of record since 2026-12-19: tasks 21-50 of each test template (150); its first 50 tasks are
 # the first benchmark's, REPO_DATA / "devbench_cross_fold1.npz" (tasks 21-30, every result of 2026-12-18)
 DEFAULT = REPO_DATA / "devbench_cross_fold1_150.npz"
-SCORERS = ("analytic", "classifier")  # the scores a scoring run can hold (``score_<name>``)
+SCORERS = ("analytic", "classifier", "hybrid")  # the orders a report ranks by (``score_<name>``); hybrid is
+# derived from the other two (``goal.reached_then_classifier``), so its runs must have been scored with a classifier
 
 
 @dataclasses.dataclass
@@ -330,6 +331,9 @@ def compare(bench: Bench, named: list[tuple[str, str | list]], scorer: str | dic
         raise ValueError(f"unknown scorer for runs {bad}; scorers: {SCORERS}")
     runs = [read_run(bench, d) for _, d in named]
     for (name, _), r in zip(named, runs):
+        if by_run[name] == "hybrid" and r and "score_classifier" in r[0]:
+            for p in r:
+                p["score_hybrid"] = reached_then_classifier(p["score_analytic"], p["score_classifier"])
         if r and f"score_{by_run[name]}" not in r[0]:
             raise ValueError(f"run {name}: no {by_run[name]} scores (score it with --classifier, not as an "
                              "ensemble), or report it with --scorer analytic")

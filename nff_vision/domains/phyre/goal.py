@@ -130,5 +130,14 @@ def ensemble_priority(gaps: np.ndarray, window: int = WINDOW, tolerance: float =
     return votes + np.arctan(np.nan_to_num(mean, nan=-np.inf)) / np.pi + 0.5
 
 
+def reached_then_classifier(analytic: np.ndarray, probability: np.ndarray) -> np.ndarray:
+    """``[K]`` planning order (higher first) from two scores of the same rollouts: the candidates that
+    ``goal_priority`` says reach the goal (``analytic >= 0``) first, then every other one; within each group,
+    by the classifier's ``probability`` in [0, 1]. A non-finite analytic score (a diverged rollout) stays last."""
+    analytic, probability = np.asarray(analytic, np.float64), np.asarray(probability, np.float64)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isfinite(analytic), (analytic >= 0) + probability, analytic)
+
+
 # PlanConfig.analytic: each maps (gap [K, T], window, tolerance) to [K] scores, higher first
 ANALYTIC_ORDERS = {"touching": goal_priority, "margin": lambda gap, window, tolerance: goal_score(gap, window)}
