@@ -257,8 +257,9 @@ def per_task(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: f
 
 def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: float = 1.0) -> dict:
     """AUCCESS of the planned order, ROC AUC of the score (every candidate of every task pooled, per
-    template, and each task's own, averaged over the tasks with both outcomes), median first solving attempt, the rate of predicted goal contact among real failures and real
-    solutions, and the predicted overlap."""
+    template, and each task's own, averaged over the tasks with both outcomes), median first solving
+    attempt, the rate of predicted goal contact among real failures and real solutions, and the predicted
+    overlap."""
     from .api import roc_auc
 
     orders = [planned_order(p, scorer, spread) for p in runs]
@@ -287,7 +288,8 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
     pooled = [np.concatenate([np.concatenate(t[k]) for t in templates.values()]) for k in ("score", "y")]
     out = {"tasks": len(bench.tasks), "auccess": float(auc.mean()),
            "roc_auc": roc_auc(pooled[0], pooled[1].astype(int)),
-           "roc_auc_task_mean": float(np.mean(task_auc)) if task_auc else float("nan"), "roc_auc_tasks": len(task_auc),
+           "roc_auc_task_mean": float(np.mean(task_auc)) if task_auc else float("nan"),
+           "roc_auc_tasks": len(task_auc),
            "auccess_se": float(auc.std(ddof=1) / np.sqrt(len(auc))) if len(auc) > 1 else float("nan"),
            "solved_at_100": 100 * len(solved) / len(firsts),
            "first_solving_median": float(np.median(solved)) if solved else float("nan"), "templates": rows}
