@@ -242,8 +242,7 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[
     if held_out:
         shards = held_out_shards(ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
-    k = one_second_step(ds.config.stride, data_dir)  # dense data: the 1-s frames the model predicts
-    rows = [evaluate_shard(model, ds.shard(i).every(k)) for i in tqdm(shards, desc="evaluate", disable=not progress)]
+    rows = [evaluate_shard(model, one_second_shard(ds, i)) for i in tqdm(shards, desc="evaluate", disable=not progress)]
     cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}  # [rollouts, T]
     res = {k: np.nanmean(v, 0).tolist() for k, v in cat.items()}
     res["center_err_median"] = np.nanmedian(cat["center_err"], 0).tolist()
@@ -325,6 +324,11 @@ def one_second_step(stride: int, where: str | os.PathLike) -> int:
         raise ValueError(f"{where}: reading frames 1 s apart (60 simulator steps) needs a stride that divides "
                          f"60, not {stride}")
     return 60 // stride
+
+
+def one_second_shard(ds: PhyreDataset, i: int) -> Shard:
+    """Shard ``i`` of ``ds`` at frames 1 s apart (dense data thinned), as the model predicts and scorers read."""
+    return ds.shard(i).every(one_second_step(ds.config.stride, ds.root))
 
 
 def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: ClassifierExperiment,
@@ -491,8 +495,7 @@ def evaluate_scorers(nff_ckpt, classifier_ckpt, data_dir, shards: list[int] | No
     if held_out:
         shards = held_out_shards(classifier_ckpt, ds)
     shards = list(range(len(ds))) if shards is None else shards
-    k = one_second_step(ds.config.stride, data_dir)  # dense data: the 1-s frames of its rollouts
-    rows = [score_shard(nff, clf, ds.shard(i).every(k)) for i in tqdm(shards, desc="score", disable=not progress)]
+    rows = [score_shard(nff, clf, one_second_shard(ds, i)) for i in tqdm(shards, desc="score", disable=not progress)]
     cat = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
     res = {}
     for name in ("classifier_true", "classifier_nff", "analytic_true", "analytic_nff"):
