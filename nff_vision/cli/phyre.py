@@ -29,6 +29,8 @@ PLAN_HELP = {  # nff phyre plan's settings (domains.phyre.plan.PlanConfig)
               "rest (PHYRE's online setting; not in the paper); 0 = off",
     "refine_steps": "fine-tuning steps per refinement",
     "refine_lr": "their learning rate",
+    "hybrid": "also rank by the hybrid order: the candidates the analytic rule says reach the goal first, each "
+              "group by the classifier (needs --classifier; not in the paper)",
 }
 
 

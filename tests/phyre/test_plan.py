@@ -449,6 +449,34 @@ def test_plan_refuses_another_config_and_merge_names_missing_tasks(planned, tmp_
         plan.run(tmp_path / "q", None, None, cfg, shard=(2, 2), progress=False)
 
 
+def test_hybrid_plan_adds_its_ranking_and_leaves_the_others_as_they_were(planned, worker, tmp_path):
+    root, cfg = planned
+    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
+    with pytest.raises(ValueError, match="hybrid=true ranks by the classifier too"):
+        plan.run(tmp_path / "none", nff, None, dataclasses.replace(cfg, hybrid=True), progress=False)
+    torch.manual_seed(0)  # the planned fixture's classifier
+    clf = create_model("phyre_classifier", ClassifierConfig(dim=32, depth=1, heads=2)).eval()
+    plan.run(tmp_path / "hybrid", nff, clf, dataclasses.replace(cfg, hybrid=True), progress=False)
+    res = plan.merge(tmp_path / "hybrid", worker)
+    assert res["hybrid"]["auccess"] == pytest.approx(res["hybrid"]["auccess_phyre"], abs=1e-9)
+    for f in sorted((root / "whole" / "tasks").glob("*.json")):
+        fixed, hybrid = json.loads(f.read_text()), json.loads((tmp_path / "hybrid" / "tasks" / f.name).read_text())
+        assert {k: hybrid["attempts"][k] for k in fixed["attempts"]} == fixed["attempts"]
+        assert 0 not in hybrid["attempts"]["hybrid"] and len(hybrid["attempts"]["hybrid"]) <= 100
+    # its scores: every candidate the analytic rule says reaches the goal above every other finite one
+    mixed = 0
+    for task in json.loads((root / "whole" / "plan.json").read_text())["tasks"]:
+        handle, _, _ = worker.init([task])
+        p = plan.predicted_scores(nff, clf, worker.candidates(handle, 0, action_cache(worker)[: cfg.candidates]),
+                                  task, hybrid=True)
+        reached, finite = p["score_analytic"] >= 0, np.isfinite(p["score_analytic"])
+        assert np.array_equal(np.isfinite(p["score_hybrid"]), finite)
+        if reached.any() and (~reached & finite).any():
+            mixed += 1
+            assert p["score_hybrid"][reached].min() > p["score_hybrid"][~reached & finite].max()
+    assert mixed > 0
+
+
 def test_refining_plan_starts_as_the_fixed_one_and_refines_only_after_failures(planned, worker, tmp_path):
     root, cfg = planned
     nff = load_model(str(MODELS / "phyre" / "nff.pt"))

@@ -32,7 +32,7 @@ from ...planning.rankers import best_first, spread_order  # noqa: F401 - plan.be
 from ...planning.records import RunRecords, parse_shard
 from .api import predict_states
 from .dataset import by_template
-from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap
+from .goal import ANALYTIC_ORDERS, TOLERANCE_PX, WINDOW, goal_gap, reached_then_classifier
 from .refine import RefineConfig, observed_shard, refine
 from .states import SCENE, BankBuilder, candidate_states, is_movable
 
@@ -66,6 +66,9 @@ class PlanConfig:
     refine: int = 0
     refine_steps: int = RefineConfig.steps  # fine-tuning steps per refinement
     refine_lr: float = RefineConfig.lr
+    # also rank by the hybrid order (goal.reached_then_classifier: the analytic rule's predicted goals first,
+    # each group by the classifier; needs a classifier). Not in the paper; off in the plans before 2026-12-24
+    hybrid: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= self.candidates <= 100_000:
@@ -108,14 +111,15 @@ def test_tasks(fold: dict, cfg: PlanConfig) -> list[str]:
 def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, analytic: str = "touching",
                      window: int = PlanConfig.touch_window,
                      tolerance: float = PlanConfig.touch_tolerance_px, overlap: bool = False,
-                     jitter_px: float = 0.0, jitter_seed: int = 0) -> dict[str, np.ndarray]:
+                     jitter_px: float = 0.0, jitter_seed: int = 0, hybrid: bool = False) -> dict[str, np.ndarray]:
     """Everything planning reads from the NFF-predicted rollouts of a ``bridge.CandidateScene``'s valid
     candidates: ``index`` ``[V]`` into ``scene.actions``, the goal objects' ``gap`` ``[V, T]`` (px),
     ``finite`` ``[V]`` and one ``score_<scorer>`` ``[V]`` per scorer (higher is better; a diverged rollout
     scores -inf). ``analytic``, ``window`` and ``tolerance`` choose the analytic order (``PlanConfig``);
     ``overlap`` adds ``overlap_px`` ``[V]`` (``api.predict_states``). ``jitter_px`` > 0 rolls out from
     initial states whose movable objects are moved by Gaussian noise of that standard deviation (px, per
-    axis; seeded by ``jitter_seed`` and the task): one member of an ensemble over initial states."""
+    axis; seeded by ``jitter_seed`` and the task): one member of an ensemble over initial states. ``hybrid``
+    adds ``score_hybrid`` (``goal.reached_then_classifier``; needs the ``classifier``)."""
     bank = BankBuilder()
     st = candidate_states(scene, bank, task_id)
     if jitter_px > 0:
@@ -136,6 +140,8 @@ def predicted_scores(nff, classifier, scene, task_id: str, batch: int = 500, ana
                                                      torch.from_numpy(pred["rotation"]).float()).numpy()
     for k in [k for k in out if k.startswith("score_")]:
         out[k][~pred["finite"] | ~np.isfinite(out[k])] = -np.inf
+    if hybrid:
+        out["score_hybrid"] = reached_then_classifier(out["score_analytic"], out["score_classifier"])
     return out
 
 
@@ -193,8 +199,9 @@ def refining_submitter(worker, handle: int, scene, nff, classifier, task_id: str
 
         def rescore(observed, r):
             t0 = time.perf_counter()
-            q = predicted_scores(refine(nff, observed, rcfg, seed=r), classifier if scorer == "classifier" else None,
-                                 scene, task_id, cfg.batch, cfg.analytic, cfg.touch_window, cfg.touch_tolerance_px)
+            q = predicted_scores(refine(nff, observed, rcfg, seed=r), None if scorer == "analytic" else classifier,
+                                 scene, task_id, cfg.batch, cfg.analytic, cfg.touch_window, cfg.touch_tolerance_px,
+                                 hybrid=scorer == "hybrid")
             if not np.array_equal(q["index"], idx):
                 raise RuntimeError(f"task {task_id}: candidate validity changed between two placements")
             times.append(time.perf_counter() - t0)
@@ -212,7 +219,7 @@ def plan_task(worker, nff, classifier, task_id: str, cache: np.ndarray, cfg: Pla
     scene = worker.candidates(handle, 0, cache[: cfg.candidates])
     t_place = time.perf_counter() - t0
     p = predicted_scores(nff, classifier, scene, task_id, cfg.batch, cfg.analytic, cfg.touch_window,
-                         cfg.touch_tolerance_px)
+                         cfg.touch_tolerance_px, hybrid=cfg.hybrid)
     idx, nonfinite = p["index"], int((~p["finite"]).sum())
     scores = {k[len("score_"):]: v for k, v in p.items() if k.startswith("score_")}
     t_score = time.perf_counter() - t0 - t_place
@@ -259,6 +266,8 @@ def run(out_dir: str | os.PathLike, nff, classifier, cfg: PlanConfig, shard: tup
     from .bridge import PhyreWorker
     from .dataset import action_cache
 
+    if cfg.hybrid and classifier is None:
+        raise ValueError("hybrid=true ranks by the classifier too: give a classifier, or plan with hybrid=false")
     rec = records(out_dir)
     i, n = parse_shard(shard)
     with PhyreWorker() as w:
