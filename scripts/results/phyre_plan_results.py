@@ -40,7 +40,8 @@ ANALYTIC_WORDS = {"touching": "reached goals first, by frames touching",
 ROLLOUT_WORDS = {"true": "real rollouts", "nff": "NFF-predicted rollouts", "both": "real and NFF-predicted rollouts",
                  "unseen": "rollouts predicted by NFFs that never saw their template"}
 NAMES = {"random": "random order of the same candidates", "analytic": "NFF rollouts + analytic goal scorer",
-         "classifier": "NFF rollouts + rollout classifier"}
+         "classifier": "NFF rollouts + rollout classifier",
+         "hybrid": "NFF rollouts + hybrid: the analytic scorer's predicted goals first, each group by the classifier"}
 
 
 def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
@@ -56,7 +57,7 @@ def plan_table(res: dict, extra: list[tuple[str, dict]] = ()) -> str:
             touch = (f" ({rule['touch_tolerance_px']:g} px, {rule['touch_window']} frames)"
                      if order == "touching" else "")
             label += f" ({ANALYTIC_WORDS[order]}{touch}{f', spread {spread:g}' if spread else ''})"
-        if key == "classifier" and spread:
+        if key in ("classifier", "hybrid") and spread:
             label += f" (spread {spread:g})"
         if key in res:
             r = res[key]
@@ -75,11 +76,13 @@ def paired_table(res: dict, against: list[tuple[str, dict]] = ()) -> str:
     candidates), ± their standard error; then this plan's rankings against those of each ``against`` plan
     (label, ``plan.merge`` of other models on the same tasks and candidates)."""
     lines = ["| difference (same tasks and candidates) | paired ± SE | tasks ahead / behind |", "| --- | --- | --- |"]
-    pairs = [(a, res, b, res, b) for a, b in (("classifier", "analytic"), ("analytic", "random"),
+    pairs = [(a, res, b, res, b) for a, b in (("hybrid", "classifier"), ("hybrid", "analytic"),
+                                              ("classifier", "analytic"), ("analytic", "random"),
                                               ("classifier", "random"))]
     for label, other in against:
         pairs += [(a, res, b, other, f"{b} of {label}") for a, b in (("analytic", "analytic"),
-                  ("classifier", "classifier"), ("analytic", "classifier"), ("classifier", "analytic"))]
+                  ("classifier", "classifier"), ("analytic", "classifier"), ("classifier", "analytic"),
+                  ("hybrid", "classifier"), ("hybrid", "analytic"))]
     for a, ra, b, rb, name in pairs:
         if a in ra and b in rb:
             d = paired(ra[a]["per_task_auccess"], rb[b]["per_task_auccess"])
@@ -107,6 +110,12 @@ def planned_tasks(plan_dir: str) -> list[str]:
     return json.loads((Path(plan_dir) / "plan.json").read_text())["tasks"]
 
 
+def same_settings(config: dict) -> dict:
+    """A plan's settings but for ``hybrid``, which only adds a ranking: plans that differ in it alone rank the
+    same candidates alike in every ranking they share."""
+    return {k: v for k, v in plan.made_with(config).items() if k != "hybrid"}
+
+
 def other_plans(dirs: list[str], main_dir: str, res: dict, worker) -> list[tuple[str, dict]]:
     """``--against PLAN`` runs: plans of other models (NFF or classifier) on the same tasks, candidates and
     settings as ``main_dir``'s, as (label naming their models' sha256, merged results); their random orders
@@ -114,7 +123,7 @@ def other_plans(dirs: list[str], main_dir: str, res: dict, worker) -> list[tuple
     out = []
     for plan_dir in dirs:
         other = plan.merge(plan_dir, worker)
-        if (plan.made_with(other["config"]) != plan.made_with(res["config"])
+        if (same_settings(other["config"]) != same_settings(res["config"])
                 or planned_tasks(plan_dir) != planned_tasks(main_dir)):
             raise SystemExit(f"--against {plan_dir}: not a plan of the same tasks and settings as the main one "
                              f"(config {other['config']} vs {res['config']})")
@@ -176,7 +185,7 @@ def render(res: dict, scores: dict, ev: dict, args, rss_c, rss_p, extra=(), agai
                           for k in ("analytic", "classifier") if k in r]
     return f"""Produced {datetime.date.today().isoformat()} on {machine()} by
 `{args.cmd}` after
-`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""}{f" --touch-tolerance-px {cfg['touch_tolerance_px']:g} --touch-window {cfg['touch_window']}" if "touch_window" in cfg else ""} --out {args.plan}`
+`nff phyre plan --setup {cfg['setup']} --fold {cfg['fold']} --candidates {cfg['candidates']} --tasks-per-template {tpt} --nff {args.nff} --classifier {args.classifier}{f" --analytic {cfg['analytic']}" if "analytic" in cfg else ""}{f" --spread {cfg['spread']:g}" if "spread" in cfg else ""}{f" --touch-tolerance-px {cfg['touch_tolerance_px']:g} --touch-window {cfg['touch_window']}" if "touch_window" in cfg else ""}{" --hybrid true" if cfg.get("hybrid") else ""} --out {args.plan}`
 (classifier {classifier_line(Path(args.classifier), rss_c)}).
 
 {name} fold {cfg['fold']}, {res['tasks']} tasks ({which}): the first {cfg['candidates']} actions of phyre's

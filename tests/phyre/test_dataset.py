@@ -13,7 +13,8 @@ import pytest
 import torch
 
 from nff_vision.core.checkpoint import read_checkpoint
-from nff_vision.domains.phyre.api import ClassifierExperiment, evaluate, one_second_step, train_classifier
+from nff_vision.domains.phyre.api import (ClassifierExperiment, evaluate, evaluate_scorers, one_second_step,
+                                         train_classifier)
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import GenerateConfig, PhyreDataset, action_cache, generate, plan_tasks
 from nff_vision.domains.phyre.states import states_from_shards
@@ -133,6 +134,15 @@ def test_dense_rollouts_thinned_to_one_second_are_the_sparse_ones(tmp_path):
     exp.train.epochs, exp.train.batch_size = 1, 4
     out = train_classifier(dense.root, tmp_path / "clf", exp, progress=False)  # sees 17 frames 1 s apart
     assert read_checkpoint(out)["meta"]["n_train"] == 4
+    # the scorers' metrics read the same 1-s frames of either recording; on real rollouts the analytic
+    # scorer is phyre's own label (99.4 % on cross fold 1's tasks)
+    want, got = (evaluate_scorers(ckpt, out, ds.root, progress=False) for ds in (sparse, dense))
+    assert got["rollouts"] == want["rollouts"] == len(s) and got["tasks"] == 1
+    for key in ("classifier_true", "classifier_nff", "analytic_true", "analytic_nff"):
+        assert got[key]["accuracy"] == want[key]["accuracy"], key
+        # the angles differ by whole turns (above), which moves the rendered masks by float rounding only
+        assert got[key]["brier"] == pytest.approx(want[key]["brier"], abs=1e-3), key
+    assert got["analytic_true"]["accuracy"] == 1.0
     with pytest.raises(ValueError, match="divides 60, not 7"):
         one_second_step(7, "data/x")
 
