@@ -81,6 +81,18 @@ def paired(a: Sequence[float], b: Sequence[float]) -> dict[str, float]:
             "ahead": int((d > 0).sum()), "behind": int((d < 0).sum())}
 
 
+def pooled(diffs: Sequence[dict[str, float]]) -> dict[str, float]:
+    """``paired`` differences of the same question on disjoint task sets, weighted by their inverse variances:
+    mean and standard error of the pooled estimate, and ``chi2`` (with ``dof`` = len - 1), the weighted spread of
+    the estimates around it (for two, the square of how many SE of their difference they lie apart)."""
+    mean, se = (np.array([d[k] for d in diffs], np.float64) for k in ("mean", "se"))
+    if len(diffs) < 1 or not (np.isfinite(se).all() and (se > 0).all()):
+        raise ValueError(f"pooling needs differences with a finite standard error > 0, got {list(zip(mean, se))}")
+    w = 1.0 / se ** 2
+    m = float((w * mean).sum() / w.sum())
+    return {"mean": m, "se": float(w.sum() ** -0.5), "chi2": float((w * (mean - m) ** 2).sum()), "dof": len(diffs) - 1}
+
+
 VARIANTS = ("refined", "fixed", "random")
 
 

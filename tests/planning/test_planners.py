@@ -3,8 +3,9 @@ real outcome is known, so every attempt the planners make can be checked."""
 import math
 
 import numpy as np
+import pytest
 
-from nff_vision.planning.planners import (cumulative, interactive_trial, paired, ranked_attempts,
+from nff_vision.planning.planners import (cumulative, interactive_trial, paired, pooled, ranked_attempts,
                                           refined_attempts, summarize)
 from nff_vision.planning.protocol import MAX_TEST_ATTEMPTS
 
@@ -82,6 +83,16 @@ def test_summarize_counts_auccess_as_the_protocol_weights_attempts():
     assert math.isclose(float(np.mean(res["b"]["per_task_auccess"])), res["b"]["auccess"])
     d = paired(res["b"]["per_task_auccess"], res["a"]["per_task_auccess"])  # b - a: behind on t0, ahead on t1
     assert (d["ahead"], d["behind"]) == (1, 1) and math.isclose(d["mean"], res["b"]["auccess"] - res["a"]["auccess"])
+
+
+def test_pooled_differences_weight_each_by_its_inverse_variance_by_hand():
+    p = pooled([{"mean": 4.0, "se": 1.0}, {"mean": 1.0, "se": 2.0}])  # weights 1 and 1/4
+    assert p["mean"] == pytest.approx((4.0 + 0.25) / 1.25) and p["se"] == pytest.approx(1.25 ** -0.5)
+    assert p["chi2"] == pytest.approx(3.0 ** 2 / (1.0 + 4.0)) and p["dof"] == 1  # (a - b)^2 / (se_a^2 + se_b^2)
+    one = pooled([{"mean": -2.0, "se": 0.5}])
+    assert (one["mean"], one["se"], one["chi2"]) == (-2.0, 0.5, 0.0)
+    with pytest.raises(ValueError, match="finite standard error > 0"):
+        pooled([{"mean": 1.0, "se": float("nan")}])
 
 
 def test_interactive_trial_refines_only_the_refined_variant_after_its_failures():
