@@ -147,7 +147,7 @@ def prediction(args) -> None:
     def rows(sh: Shard, idx) -> Shard:
         K = len(sh)
         return Shard(sh.path, {k: v[idx] if getattr(v, "ndim", 0) and len(v) == K and not k.startswith("scene_")
-                               else v for k, v in sh.arrays.items()})
+                               else v for k, v in sh.arrays.items()}, sh.stride)
 
     table = []
     for i in range(len(ds)):

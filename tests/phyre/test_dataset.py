@@ -106,9 +106,13 @@ def test_dense_rollouts_thinned_to_one_second_are_the_sparse_ones(tmp_path):
     cfg = dataclasses.replace(TINY, template_ids=("00000",), tasks_per_template=1)
     sparse = generate(tmp_path / "sparse", cfg, workers=1, progress=False)
     dense = generate(tmp_path / "dense", dataclasses.replace(cfg, stride=6), workers=1, progress=False)
-    a, bank = states_from_shards([sparse.shard(0, images=False)], 1.0)[:2]
-    b = states_from_shards([dense.shard(0, images=False)], 0.1)[0]
+    a, bank = states_from_shards([sparse.shard(0, images=False)])[:2]
+    b = states_from_shards([dense.shard(0, images=False)])[0]
     assert b.n_frames == 167 and (a.length < 17).any()  # some rollouts solve before the 17th second
+    assert (a.dt, b.dt) == (1.0, 0.1)  # each shard knows its frame interval; one set of them shares one
+    assert dense.shard(0).every(10).stride == sparse.shard(0).stride == 60
+    with pytest.raises(ValueError, match=r"frames 0.1 s apart, the shards before it 1 s"):
+        states_from_shards([sparse.shard(0, images=False), dense.shard(0, images=False)])
     thin = b.every(one_second_step(6, dense.root))
     assert thin.dt == pytest.approx(1.0) and thin.q.shape == a.q.shape
     torch.testing.assert_close(thin.length, a.length)

@@ -62,7 +62,8 @@ def test_brief_training_beats_nothing_moves_on_held_out_actions(one_template, tm
     shard = one_template.shard(0)
 
     def sub(ks):
-        return Shard(shard.path, {k: (v[ks] if v.ndim and len(v) == len(shard) else v) for k, v in shard.arrays.items()})
+        return Shard(shard.path, {k: (v[ks] if v.ndim and len(v) == len(shard) else v) for k, v in shard.arrays.items()},
+                     shard.stride)
 
     ckpt = api.train_on_shards([sub(np.arange(8))], tmp_path / "run", exp, progress=False)
     from nff_vision.core.checkpoint import read_checkpoint

@@ -191,7 +191,7 @@ def test_refining_on_an_observed_failure_lowers_the_error_on_it(small, worker):
     tuned = refine(nff, [seen], RefineConfig(steps=10, lr=3e-4))
 
     def loss(model) -> float:
-        traj, bank, _ = states_from_shards([seen], 1.0)
+        traj, bank, _ = states_from_shards([seen])
         model.attach(bank.build())
         with torch.no_grad():
             return float(segment_loss(model, segments(traj, 2), TrainConfig(robust_scale=0.01, velocity_weight=1.0)))
@@ -239,7 +239,7 @@ def test_frames_render_the_masks_at_low_resolution(small):
 
 
 def test_classifier_loss_adds_the_weighted_ranking_term(small):
-    traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)], 1.0)
+    traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)])
     traj.length.fill_(traj.q.shape[1])
     solved = traj.ctx["status"] > 0
     torch.manual_seed(0)
@@ -257,7 +257,7 @@ def test_classifier_loss_adds_the_weighted_ranking_term(small):
 
 def test_classifier_overfits_a_tiny_labelled_set(small, tmp_path):
     torch.manual_seed(0)
-    traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)], 1.0)
+    traj, bank, _ = states_from_shards([small.shard(0), small.shard(2)])
     traj.length.fill_(traj.q.shape[1])
     cfg = ClassifierConfig(dim=32, depth=1, heads=2, dropout=0.0)
     model = create_model("phyre_classifier", cfg).attach(bank.build())
@@ -295,7 +295,7 @@ def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):
     a run on "both" sees each rollout twice, true then predicted, with the real label."""
     nff = load_model(str(MODELS / "phyre" / "nff.pt")).eval()
     shards = [small.shard(0), small.shard(2)]  # different templates: different object counts, so padding
-    traj, bank, _ = states_from_shards(shards, 1.0)
+    traj, bank, _ = states_from_shards(shards)
     traj.length.fill_(traj.q.shape[1])
     pred = api.predicted_rollouts(nff, traj, bank, batch=7)  # batches that straddle the two shards
     lo = 0
@@ -340,7 +340,7 @@ def test_template_folds_leave_templates_out_and_the_classifier_sees_each_predict
         torch.save({**ck, "meta": {"held_out_templates": [t]}}, tmp_path / f"{t}.pt")
         folds[t] = str(tmp_path / f"{t}.pt")
     shards = [small.shard(i) for i in range(len(small))]
-    traj, bank, tasks = states_from_shards(shards, 1.0)
+    traj, bank, tasks = states_from_shards(shards)
     got = api.unseen_predictions(list(folds.values()), traj, bank, tasks)
     for t, c in folds.items():
         rows = torch.tensor([s for s, task in enumerate(tasks) if task.startswith(t)])

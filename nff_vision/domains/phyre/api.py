@@ -17,7 +17,7 @@ from ...core.experiment import Experiment, read_experiment
 from ...core.registry import create_model
 from ...core.train import TrainConfig, fit
 from ...runtime import model_device
-from .dataset import GenerateConfig, PhyreDataset, Shard, shard_arrays, template_of
+from .dataset import STEPS_PER_S, GenerateConfig, PhyreDataset, Shard, shard_arrays, template_of
 from .render import iou, render_rollout
 from .states import SCENE, BankBuilder, is_movable, shard_motion, shard_states, states_from_shards
 
@@ -97,7 +97,7 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
     tr_idx, val_idx = [i for i in tr_idx if keep(i)], [i for i in val_idx if keep(i)]
     return train_on_shards((ds.shard(i, images=False) for i in tr_idx), out_dir, exp,
                            (ds.shard(i, images=False) for i in val_idx),
-                           progress, device, dt=ds.config.stride / 60.0,
+                           progress, device,
                            meta={"data": str(data_dir), "data_digest": ds.digest(), "train_tasks": len(tr_idx),
                                  "val_tasks": len(val_idx),
                                  "val_task_ids": [ds.entries[i]["task"] for i in val_idx],
@@ -105,14 +105,16 @@ def train(data_dir: str | os.PathLike, out_dir: str | os.PathLike, exp: PhyreExp
 
 
 def train_on_shards(shards, out_dir: str | os.PathLike, exp: PhyreExperiment, val_shards=(), progress: bool = True,
-                    device: str = "cpu", dt: float = 1.0, meta: dict | None = None) -> Path:
-    """Trains on the rollouts of ``shards`` (an iterable of ``Shard``, frames ``dt`` s apart); returns the
-    final checkpoint."""
+                    device: str = "cpu", meta: dict | None = None) -> Path:
+    """Trains on the rollouts of ``shards`` (an iterable of ``Shard``, at their own frame interval); returns
+    the final checkpoint."""
     torch.manual_seed(exp.train.seed)
     bank = BankBuilder()
-    tr, bank, _ = states_from_shards(shards, dt, bank)
+    tr, bank, _ = states_from_shards(shards, bank)
     val_shards = list(val_shards)
-    val = states_from_shards(val_shards, dt, bank)[0] if val_shards else None
+    val = states_from_shards(val_shards, bank)[0] if val_shards else None
+    if val is not None and val.dt != tr.dt:
+        raise ValueError(f"validation frames {val.dt:g} s apart, training frames {tr.dt:g} s")
     model = create_model(exp.model, exp.model_config).to(device).attach(bank.build())
     meta = {**(meta or {}), "experiment": to_dict(exp)}
     hist = fit(model, tr, exp.train, out_dir, val=val, progress=progress, meta=meta)
@@ -182,12 +184,13 @@ def overlap_shard(model, shard: Shard) -> dict[str, np.ndarray]:
     return {"real": real, "predicted": pred["overlap_px"]}
 
 
-def predict_shard(model, shard: Shard, frames: int | None = None, dt: float = 1.0) -> dict[str, np.ndarray]:
-    """``predict_states`` for every action of a shard (frames 1 s apart at phyre's stride 60)."""
+def predict_shard(model, shard: Shard, frames: int | None = None) -> dict[str, np.ndarray]:
+    """``predict_states`` for every action of a shard, ``frames`` (default all of the shard's) at its frame
+    interval (``Shard.frame_dt``)."""
     bank = BankBuilder()
     st = shard_states(shard, bank)
     try:
-        return predict_states(model, st, bank, frames or shard.images.shape[1], dt)
+        return predict_states(model, st, bank, frames or shard.images.shape[1], shard.frame_dt)
     except FloatingPointError as e:
         raise FloatingPointError(f"{shard.path}: {e}") from None
 
@@ -320,10 +323,10 @@ def classifier_loss(model, batch, cfg) -> torch.Tensor:
 def one_second_step(stride: int, where: str | os.PathLike) -> int:
     """How many of a dataset's frames (``stride`` simulator steps apart) make 1 s, the frame interval that
     planning, the classifier and the prediction metrics read (``Shard.every``)."""
-    if stride <= 0 or 60 % stride:
+    if stride <= 0 or STEPS_PER_S % stride:
         raise ValueError(f"{where}: reading frames 1 s apart (60 simulator steps) needs a stride that divides "
                          f"60, not {stride}")
-    return 60 // stride
+    return STEPS_PER_S // stride
 
 
 def one_second_shard(ds: PhyreDataset, i: int) -> Shard:
@@ -342,9 +345,9 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
     if shards is not None:
         tr_idx, val_idx = [i for i in tr_idx if i in shards], [i for i in val_idx if i in shards]
     torch.manual_seed(exp.train.seed)
-    dt, k = ds.config.stride / 60.0, one_second_step(ds.config.stride, data_dir)
-    tr, bank, tr_tasks = states_from_shards((ds.shard(i, images=False) for i in tr_idx), dt)
-    val, _, val_tasks = (states_from_shards((ds.shard(i, images=False) for i in val_idx), dt, bank) if val_idx
+    k = one_second_step(ds.config.stride, data_dir)
+    tr, bank, tr_tasks = states_from_shards(ds.shard(i, images=False) for i in tr_idx)
+    val, _, val_tasks = (states_from_shards((ds.shard(i, images=False) for i in val_idx), bank) if val_idx
                          else (None, bank, []))
     tr, val = (None if t is None else t.every(k) for t in (tr, val))  # the classifier's frames are 1 s apart
     for t in (tr, val):

@@ -53,7 +53,8 @@ from ...io import DataFileError, atomic_path, read_npz, sha256_file, write_json,
 from .masks import SIZE, ObjectShapes, object_colors, rasterize
 
 FORMAT = 1
-MAX_STEPS = 1000  # phyre simulates at most 1000 steps (60 per second)
+MAX_STEPS = 1000  # phyre simulates at most 1000 steps
+STEPS_PER_S = 60  # phyre's steps per second; a stride is a whole number of them
 TIME_FIELDS = ("images", "features", "poses", "velocities", "object_masks")  # [K, T, ...]: one row per frame
 SHARD_FIELDS = ("task_id", "actions", "cache_index", "statuses", "lengths", "images", "features", "poses",
                 "velocities", "ball_radius", "scanned")
@@ -224,10 +225,21 @@ def shard_arrays(task_id: str, roll, actions: np.ndarray, cache_index: np.ndarra
 
 @dataclasses.dataclass
 class Shard:
-    """The rollouts of one task (see the module docstring for the fields)."""
+    """The rollouts of one task (see the module docstring for the fields), recorded every ``stride`` simulator
+    steps (``frame_dt`` seconds apart)."""
 
     path: Path
     arrays: dict[str, np.ndarray]
+    stride: int = 60
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.stride, (int, np.integer)) or self.stride < 1:
+            raise ValueError(f"{self.path}: stride={self.stride!r} must be a whole number of simulator steps >= 1")
+
+    @property
+    def frame_dt(self) -> float:
+        """Seconds between two of its frames."""
+        return self.stride / STEPS_PER_S
 
     def __getattr__(self, name: str) -> np.ndarray:
         try:
@@ -270,7 +282,7 @@ class Shard:
             return self
         arrays = {n: (v[:, ::k] if n in TIME_FIELDS else v) for n, v in self.arrays.items()}
         arrays["lengths"] = ((self.lengths.astype(np.int64) - 1) // k + 1).astype(self.lengths.dtype)
-        return Shard(self.path, arrays)
+        return Shard(self.path, arrays, self.stride * k)
 
     def colors(self) -> np.ndarray:
         """Colour code of each object ``[N]``."""
@@ -351,7 +363,7 @@ class PhyreDataset:
         path = self.root / e["file"]
         arrays = read_npz(path, SHARD_FIELDS, e["sha256"] if verify else None, skip=() if images else ("images",))
         check_shard(arrays, str(path))
-        return Shard(path, arrays)
+        return Shard(path, arrays, self.config.stride)
 
     def __iter__(self) -> Iterator[Shard]:
         for i in range(len(self)):

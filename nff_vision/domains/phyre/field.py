@@ -12,10 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import GenerateConfig, Shard, shard_arrays
+from .dataset import STEPS_PER_S, GenerateConfig, Shard, shard_arrays
 from .masks import SIZE
-
-FPS = 60
 
 
 def grid_actions(n: int, radius: float) -> np.ndarray:
@@ -44,7 +42,7 @@ def true_field(worker, task_id: str, actions: np.ndarray, steps: int = 6, chunk:
             if roll.statuses[j] == 0 or len(f) < 3:
                 continue  # invalid, or a rollout that stopped before 2h
             valid[i + j] = True
-            acc[i + j] = second_difference(f[None, :3, -1, :2].astype(np.float64) * SIZE, steps / FPS)[0]
+            acc[i + j] = second_difference(f[None, :3, -1, :2].astype(np.float64) * SIZE, steps / STEPS_PER_S)[0]
     return acc, valid
 
 
@@ -64,9 +62,9 @@ def learned_field(model, worker, task_id: str, actions: np.ndarray, valid: np.nd
     arrays["features"][:, 0, -1, :2] = actions[idx, :2]
     arrays["poses"][:, 0, -1, :2] = actions[idx, :2] * SIZE
     arrays["lengths"][:] = 1
-    pred = predict_shard(model, Shard(Path(task_id), arrays), frames=3, dt=steps / FPS)
+    pred = predict_shard(model, Shard(Path(task_id), arrays, stride=steps), frames=3)
     acc = np.full((len(actions), 2), np.nan)
-    acc[idx] = second_difference(pred["com"][:, :3, -1], steps / FPS)
+    acc[idx] = second_difference(pred["com"][:, :3, -1], steps / STEPS_PER_S)
     return acc
 
 

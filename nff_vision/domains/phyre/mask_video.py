@@ -37,10 +37,9 @@ import numpy as np
 
 from ...config import to_dict
 from ...io import DataFileError, read_npz, sha256_file, write_json, write_npz
-from .dataset import FORMAT, GenerateConfig, PhyreDataset, manifest_entry, shard_name
+from .dataset import FORMAT, STEPS_PER_S, GenerateConfig, PhyreDataset, manifest_entry, shard_name
 from .masks import SIZE
 
-STEPS_PER_S = 60  # phyre simulates 60 steps per second; a stride is a whole number of them
 STATIC = (4, 6)  # purple and black
 DISC_TOLERANCE = 0.04  # how far (relative) a disc's farthest pixel centre may lie beyond its area's radius
 SEARCH_DEG = np.arange(-180.0, 180.0, 1.0)

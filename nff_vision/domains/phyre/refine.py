@@ -51,7 +51,7 @@ def refine(nff: torch.nn.Module, observed: list[Shard], cfg: RefineConfig, seed:
     if not observed:
         raise ValueError("refine: no observed rollouts")
     tuned = copy.deepcopy(nff)
-    traj, bank, _ = states_from_shards(observed, dt=1.0)
+    traj, bank, _ = states_from_shards(observed)
     tuned.attach(bank.build())
     n_seg = int(sum(max(0, int(n) - cfg.segment + 1) for n in traj.length))
     tc = TrainConfig(epochs=cfg.steps, segment=cfg.segment, segment_stride=1, batch_size=max(1, n_seg),

@@ -207,19 +207,23 @@ def load_states(ds: PhyreDataset, shards: list[int] | None = None,
                 bank: BankBuilder | None = None) -> tuple[Trajectories, BankBuilder, list[str]]:
     """All rollouts of the chosen shards of ``ds`` (read one at a time) as padded ``Trajectories``."""
     shards = range(len(ds)) if shards is None else shards
-    return states_from_shards((ds.shard(i, images=False) for i in shards), ds.config.stride / 60.0, bank)
+    return states_from_shards((ds.shard(i, images=False) for i in shards), bank)
 
 
-def states_from_shards(shards, dt: float, bank: BankBuilder | None = None
-                       ) -> tuple[Trajectories, BankBuilder, list[str]]:
-    """Rollouts of ``shards`` as padded ``Trajectories`` (``dt`` s between frames) and their mask bank.
+def states_from_shards(shards, bank: BankBuilder | None = None) -> tuple[Trajectories, BankBuilder, list[str]]:
+    """Rollouts of ``shards`` as padded ``Trajectories`` and their mask bank; the shards' frame interval
+    (``Shard.frame_dt``, one for all of them) is the trajectories' ``dt``.
 
     ctx: ``obj_id`` [S, N] bank rows, ``color`` [S, N] phyre colour codes, ``movable`` [S, N],
     ``theta0`` [S, N] angle at frame 0, ``status`` [S] (1 solved, -1 not), ``task`` [S] index of the shard.
     """
     bank = bank or BankBuilder()
-    parts, tasks, task_idx = [], [], []
+    parts, tasks, task_idx, dt = [], [], [], None
     for sh in shards:
+        if dt is not None and sh.frame_dt != dt:
+            raise ValueError(f"{sh.path}: frames {sh.frame_dt:g} s apart, the shards before it {dt:g} s: "
+                             "rollouts of different frame intervals cannot share one Trajectories")
+        dt = sh.frame_dt
         st = shard_states(sh, bank)
         st["q"], st["qd"] = st["q"].astype(np.float32), st["qd"].astype(np.float32)  # the model's precision
         st["valid"] = np.ones(st["obj_id"].shape, bool)
