@@ -341,7 +341,12 @@ def test_template_folds_leave_templates_out_and_the_classifier_sees_each_predict
         folds[t] = str(tmp_path / f"{t}.pt")
     shards = [small.shard(i) for i in range(len(small))]
     traj, bank, tasks = states_from_shards(shards)
-    got = api.unseen_predictions(list(folds.values()), traj, bank, tasks)
+    loaded = {}
+    got = api.unseen_predictions(list(folds.values()), traj, bank, tasks, loaded=loaded)
+    assert sorted(loaded) == sorted(folds.values())
+    kept = dict(loaded)
+    again = api.unseen_predictions(list(folds.values()), traj, bank, tasks, loaded=loaded)  # no checkpoint read twice
+    assert all(loaded[c] is kept[c] for c in kept) and torch.equal(again.q, got.q)
     for t, c in folds.items():
         rows = torch.tensor([s for s, task in enumerate(tasks) if task.startswith(t)])
         want = api.predicted_rollouts(load_model(c).eval(), traj.select(rows), bank)

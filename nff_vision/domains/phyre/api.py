@@ -355,7 +355,8 @@ def train_classifier(data_dir: str | os.PathLike, out_dir: str | os.PathLike, ex
             t.length.fill_(t.q.shape[1])  # padded frames repeat the last real one
     if exp.rollouts == "unseen":
         unseen_template_models(exp.nff.split(","), tr_tasks + val_tasks)  # fails before any rollout
-        tr, val = (None if t is None else unseen_predictions(exp.nff.split(","), t, bank, tasks, device)
+        loaded: dict[str, torch.nn.Module] = {}  # each checkpoint read once for both splits
+        tr, val = (None if t is None else unseen_predictions(exp.nff.split(","), t, bank, tasks, device, loaded)
                    for t, tasks in ((tr, tr_tasks), (val, val_tasks)))
     elif exp.rollouts != "true":
         nff = load_model(exp.nff, device, domain="phyre").eval()
@@ -412,15 +413,19 @@ def unseen_template_models(ckpts: list[str], tasks: list[str]) -> dict[str, str]
 
 @torch.no_grad()
 def unseen_predictions(ckpts: list[str], traj: Trajectories, bank: BankBuilder, tasks: list[str],
-                       device: str = "cpu") -> Trajectories:
+                       device: str = "cpu", loaded: dict[str, torch.nn.Module] | None = None) -> Trajectories:
     """``traj`` with each rollout (of task ``tasks[s]``) predicted by the checkpoint of ``ckpts`` that never
-    saw its template (``unseen_template_models``, ``predicted_rollouts``)."""
+    saw its template (``unseen_template_models``, ``predicted_rollouts``). ``loaded`` (checkpoint -> model)
+    holds the models already read and gains the ones read here."""
     by_template = unseen_template_models(ckpts, tasks)
+    loaded = {} if loaded is None else loaded
     q = traj.q.clone()
     for c in sorted(set(by_template.values())):
         idx = torch.tensor([s for s, t in enumerate(tasks) if by_template[template_of(t)] == c], dtype=torch.long)
         if len(idx):
-            q[idx] = predicted_rollouts(load_model(c, device, domain="phyre").eval(), traj.select(idx), bank).q
+            if c not in loaded:
+                loaded[c] = load_model(c, device, domain="phyre").eval()
+            q[idx] = predicted_rollouts(loaded[c], traj.select(idx), bank).q
     return dataclasses.replace(traj, q=q, qd=torch.zeros_like(q))
 
 
