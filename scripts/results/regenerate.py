@@ -1,0 +1,106 @@
+"""Checks that docs/RESULTS.md's script-written blocks regenerate to the same text: each chosen block's
+recorded command is run again, writing into a scratch copy of the file, and the new block is compared
+with the kept one line by line (the first line's date and machine aside).
+
+    .venv/bin/python scripts/results/regenerate.py --script phyre_devbench_results.py pooled_differences.py
+    .venv/bin/python scripts/results/regenerate.py --block phyre-devbench-vote --show-diff
+
+Only blocks whose first line says ``Produced ... by `python scripts/...` `` can be rerun; the others are
+listed as not rerunnable. A block whose command reads a file that is not here (a run directory of an
+earlier machine, a generated dataset) is reported as missing its inputs, not as differing. Exit status 1
+if any rerun block differs.
+"""
+from __future__ import annotations
+
+import argparse
+import difflib
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from nff_vision.report import read_section
+
+ROOT = Path(__file__).resolve().parents[2]
+BLOCK = re.compile(r"<!-- ([\w.-]+):begin -->\n(.*?)<!-- \1:end -->", re.S)
+COMMAND = re.compile(r"^(?:Produced|Measured) .*? by\s+`(python (scripts/[\w/]+\.py)[^`]*)`", re.S)
+FIRST_LINE = re.compile(r"^(Produced|Measured) [^\n]*? on .*? by")  # the date and machine change; the rest must not
+
+
+def blocks(results: Path) -> list[tuple[str, str | None, str | None]]:
+    """``(name, command, script)`` of every block of ``results``; command and script None if not recorded."""
+    out = []
+    for name, body in BLOCK.findall(results.read_text()):
+        m = COMMAND.match(body)
+        out.append((name, m.group(1) if m else None, m.group(2) if m else None))
+    return out
+
+
+def missing_inputs(command: str) -> list[str]:
+    """Paths the command names (its arguments, and the paths inside NAME=PATH ones) that do not exist here."""
+    missing = []
+    for arg in shlex.split(command)[2:]:
+        for part in re.split(r"[=+:]", arg):
+            if "/" in part and not part.startswith("-") and not (ROOT / part).exists():
+                missing.append(part)
+    return missing
+
+
+def normalized(block: str) -> list[str]:
+    """The block's lines, its first without the date, the machine and a ``--results`` option."""
+    lines = FIRST_LINE.sub(r"\1 by", block.strip()).splitlines()
+    return [re.sub(r" --results [^\s`]+", "", lines[0]), *lines[1:]] if lines else lines
+
+
+def rerun(name: str, command: str, results: Path, timeout: int) -> tuple[str, list[str]]:
+    """``(verdict, diff lines)``: same, differs, missing inputs, or failed."""
+    missing = missing_inputs(command)
+    if missing:
+        return f"missing inputs ({', '.join(sorted(set(missing))[:3])})", []
+    with tempfile.TemporaryDirectory() as tmp:
+        scratch = Path(tmp) / "RESULTS.md"
+        shutil.copy(results, scratch)
+        args = shlex.split(command)[1:]
+        args = [a for i, a in enumerate(args) if a != "--results" and (i == 0 or args[i - 1] != "--results")]
+        proc = subprocess.run([sys.executable, *args, "--results", str(scratch)], cwd=ROOT, capture_output=True,
+                              text=True, timeout=timeout)
+        if proc.returncode:
+            return f"failed (exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]})", []
+        old, new = normalized(read_section(results, name)), normalized(read_section(scratch, name))
+    diff = list(difflib.unified_diff(old, new, "kept", "regenerated", lineterm="", n=0))
+    return ("same" if not diff else f"differs ({sum(ln.startswith('+') for ln in diff[2:])} lines)"), diff
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--block", nargs="*", default=[], help="these blocks (default: every rerunnable one of --script)")
+    ap.add_argument("--script", nargs="*", default=[],
+                    help="only blocks written by these scripts (file names, e.g. phyre_devbench_results.py)")
+    ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
+    ap.add_argument("--timeout", type=int, default=1800, help="seconds one block's command may run")
+    ap.add_argument("--show-diff", action="store_true", help="print the differing lines")
+    a = ap.parse_args()
+    results = Path(a.results)
+    chosen = [(n, c, s) for n, c, s in blocks(results)
+              if (not a.block or n in a.block) and (not a.script or (s and Path(s).name in a.script))]
+    unknown = sorted(set(a.block) - {n for n, _, _ in chosen})
+    if unknown:
+        raise SystemExit(f"--block {unknown}: no such block in {results} (or not written by --script)")
+    differ = 0
+    for name, command, _ in chosen:
+        if command is None:
+            print(f"{name}: not rerunnable (its first line names no `python scripts/...` command)")
+            continue
+        verdict, diff = rerun(name, command, results, a.timeout)
+        differ += verdict.startswith("differs")
+        print(f"{name}: {verdict}", flush=True)
+        if diff and a.show_diff:
+            print("\n".join(diff[2:]))
+    sys.exit(1 if differ else 0)
+
+
+if __name__ == "__main__":
+    main()
