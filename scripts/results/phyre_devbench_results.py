@@ -44,6 +44,9 @@ def main() -> None:
                     help="a run's checkpoint (repeatable; checked against the run's record), to measure its "
                          "overlap depth beside the real simulator's on --test-data")
     ap.add_argument("--test-data", default=None, help="a dataset of real test rollouts for the overlap table")
+    ap.add_argument("--gravity", action="store_true",
+                    help="also each --nff checkpoint's gravity as learned in the training table (the overlap "
+                         "table has it too, but needs --test-data)")
     ap.add_argument("--curve", action="append", default=[], metavar="NAME=CKPT",
                     help="a scored run that is a snapshot of a longer training (repeatable): the table of AUCCESS "
                          "against its epoch")
@@ -99,7 +102,7 @@ def main() -> None:
     if a.curve:
         lines += ["", *curve_table(res, named_runs(a.curve, "--curve NAME=CKPT"), a.steps_per_epoch)]
     if a.nff:
-        lines += ["", *training_table(named_runs(a.nff, "--nff NAME=CKPT"))]
+        lines += ["", *training_table(named_runs(a.nff, "--nff NAME=CKPT"), a.gravity)]
     if a.nff and a.test_data:
         lines += ["", *overlap_table(res, named_runs(a.nff, "--nff NAME=CKPT"), a.test_data)]
     publish(a.results, a.section, lines)
@@ -128,20 +131,23 @@ def curve_table(res: dict, ckpts: list[tuple[str, str]], steps_per_epoch: int) -
             "| --- | --- | --- | --- | --- |", *rows]
 
 
-def training_table(ckpts: list[tuple[str, str]]) -> list[str]:
-    """Each checkpoint's training record: validation loss after every epoch and the epoch it was kept from."""
-    from nff_vision.core.checkpoint import read_checkpoint
+def training_table(ckpts: list[tuple[str, str]], gravity: bool = False) -> list[str]:
+    """Each checkpoint's training record: validation loss after every epoch and the epoch it was kept from;
+    with ``gravity``, the kept weights' gravity (scene units / s²; phyre's is -0.234)."""
+    from nff_vision.core.checkpoint import load_model, read_checkpoint
 
     rows = []
     for name, ckpt in dict(ckpts).items():
         val = read_checkpoint(ckpt).get("history", {}).get("val_loss", [])
         if val:
             best = min(val, key=lambda ev: ev[1])
-            rows.append(f"| {name} | {best[0]} | " + " ".join(f"{v:.2g}" for _, v in val) + " |")
+            g = f" {float(load_model(ckpt).force.gravity.detach()):.3f} |" if gravity else ""
+            rows.append(f"| {name} | {best[0]} | " + " ".join(f"{v:.2g}" for _, v in val) + f" |{g}")
     if not rows:
         return []
+    head, rule = (" gravity |", " --- |") if gravity else ("", "")
     return ["Validation loss after each epoch, as the checkpoints record it (the kept weights are the lowest's):", "",
-            "| run | kept epoch | validation loss, epoch 1, 2, ... |", "| --- | --- | --- |", *rows]
+            f"| run | kept epoch | validation loss, epoch 1, 2, ... |{head}", f"| --- | --- | --- |{rule}", *rows]
 
 
 def overlap_table(res: dict, ckpts: list[tuple[str, str]], test_data: str) -> list[str]:
@@ -172,7 +178,7 @@ def overlap_table(res: dict, ckpts: list[tuple[str, str]], test_data: str) -> li
         lines.append(f"| {name} | {np.median(real):.1f} / {np.percentile(real, 95):.1f} | "
                      f"{np.median(pred):.1f} / {np.percentile(pred, 95):.1f} | "
                      + " / ".join(f"{err[t]:.0f} ({still[t]:.0f})" for t in (1, 4, 16))
-                     + f" | {float(model.force.gravity):.3f} |")
+                     + f" | {float(model.force.gravity.detach()):.3f} |")
     return lines
 
 
