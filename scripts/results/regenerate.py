@@ -40,11 +40,12 @@ def blocks(results: Path) -> list[tuple[str, str | None, str | None]]:
 
 
 def missing_inputs(command: str) -> list[str]:
-    """Paths the command names (its arguments, and the paths inside NAME=PATH ones) that do not exist here."""
+    """Paths the command names (its arguments, and the paths inside NAME=PATH ones; a part with a space is a
+    name) that do not exist here."""
     missing = []
     for arg in shlex.split(command)[2:]:
         for part in re.split(r"[=+:]", arg):
-            if "/" in part and not part.startswith("-") and not (ROOT / part).exists():
+            if "/" in part and " " not in part and not part.startswith("-") and not (ROOT / part).exists():
                 missing.append(part)
     return missing
 

@@ -5,7 +5,8 @@ For every test task of a setup and fold: the first ``candidates`` actions of phy
 placed on the initial scene (phyre's own validity checks; invalid ones are dropped), the vision NFF
 predicts all their rollouts in batches, and each scorer ranks them — the analytic goal scorer
 (``goal.py``), the rollout classifier applied to the predicted rollouts, and, as the baseline, a
-random order of the same valid candidates. Each ranking is submitted to the real simulator until the task
+random order of the same valid candidates (and, with ``hybrid``, the analytic rule's predicted goals first,
+each group by the classifier). Each ranking is submitted to the real simulator until the task
 is solved or ``MAX_TEST_ATTEMPTS`` valid attempts are used, as ``phyre.Evaluator`` counts them. With
 ``refine``, the NFF is refined on the task's failed attempts and the rest re-ranked
 (``planning.planners.refined_attempts``).
