@@ -1,6 +1,8 @@
 """Checks that docs/RESULTS.md's script-written blocks regenerate to the same text: each chosen block's
 recorded command is run again, writing into a scratch copy of the file, and the new block is compared
-with the kept one line by line (the first line's date and machine aside).
+with the kept one line by line (the first line's date and machine aside); a block whose numbers all repeat
+in order, but whose words changed since (the scripts' wording evolves) or that reports more numbers now
+(a column added since), is reported as such.
 
     .venv/bin/python scripts/results/regenerate.py --script phyre_devbench_results.py pooled_differences.py
     .venv/bin/python scripts/results/regenerate.py --block phyre-devbench-vote --show-diff
@@ -57,7 +59,8 @@ def normalized(block: str) -> list[str]:
 
 
 def rerun(name: str, command: str, results: Path, timeout: int) -> tuple[str, list[str]]:
-    """``(verdict, diff lines)``: same, differs, missing inputs, or failed."""
+    """``(verdict, diff lines)``: same, same numbers (only words changed, or numbers added), differs, missing
+    inputs, or failed."""
     missing = missing_inputs(command)
     if missing:
         return f"missing inputs ({', '.join(sorted(set(missing))[:3])})", []
@@ -72,7 +75,21 @@ def rerun(name: str, command: str, results: Path, timeout: int) -> tuple[str, li
             return f"failed (exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]})", []
         old, new = normalized(read_section(results, name)), normalized(read_section(scratch, name))
     diff = list(difflib.unified_diff(old, new, "kept", "regenerated", lineterm="", n=0))
-    return ("same" if not diff else f"differs ({sum(ln.startswith('+') for ln in diff[2:])} lines)"), diff
+    if not diff:
+        return "same", diff
+    changed = sum(ln.startswith("+") for ln in diff[2:])
+    kept, now = numbers(old), numbers(new)
+    if kept == now:
+        return f"same numbers ({changed} lines worded differently)", diff
+    rest = iter(now)
+    if all(x in rest for x in kept):  # every kept number repeats, in order, among more (a column added since)
+        return f"same numbers and {len(now) - len(kept)} more ({changed} lines)", diff
+    return f"differs ({changed} lines)", diff
+
+
+def numbers(lines: list[str]) -> list[str]:
+    """Every number of ``lines``, in order, as written (the digits a reader compares)."""
+    return re.findall(r"[-+−]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", "\n".join(lines))
 
 
 def main() -> None:
