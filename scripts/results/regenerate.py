@@ -15,6 +15,7 @@ if any rerun block differs.
 from __future__ import annotations
 
 import argparse
+import datetime
 import difflib
 import re
 import shlex
@@ -24,7 +25,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from nff_vision.report import read_section
+from nff_vision.report import machine, publish, read_section
 
 ROOT = Path(__file__).resolve().parents[2]
 BLOCK = re.compile(r"<!-- ([\w.-]+):begin -->\n(.*?)<!-- \1:end -->", re.S)
@@ -69,8 +70,11 @@ def rerun(name: str, command: str, results: Path, timeout: int) -> tuple[str, li
         shutil.copy(results, scratch)
         args = shlex.split(command)[1:]
         args = [a for i, a in enumerate(args) if a != "--results" and (i == 0 or args[i - 1] != "--results")]
-        proc = subprocess.run([sys.executable, *args, "--results", str(scratch)], cwd=ROOT, capture_output=True,
-                              text=True, timeout=timeout)
+        try:
+            proc = subprocess.run([sys.executable, *args, "--results", str(scratch)], cwd=ROOT, capture_output=True,
+                                  text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return f"failed (ran past --timeout {timeout} s)", []
         if proc.returncode:
             return f"failed (exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]})", []
         old, new = normalized(read_section(results, name)), normalized(read_section(scratch, name))
@@ -100,23 +104,31 @@ def main() -> None:
     ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"))
     ap.add_argument("--timeout", type=int, default=1800, help="seconds one block's command may run")
     ap.add_argument("--show-diff", action="store_true", help="print the differing lines")
+    ap.add_argument("--section", default=None,
+                    help="also write the verdicts as a table into this block of --results (its own block is never rerun)")
     a = ap.parse_args()
     results = Path(a.results)
     chosen = [(n, c, s) for n, c, s in blocks(results)
-              if (not a.block or n in a.block) and (not a.script or (s and Path(s).name in a.script))]
+              if (not a.block or n in a.block) and (not a.script or (s and Path(s).name in a.script))
+              and Path(s or "").name != Path(__file__).name]
     unknown = sorted(set(a.block) - {n for n, _, _ in chosen})
     if unknown:
         raise SystemExit(f"--block {unknown}: no such block in {results} (or not written by --script)")
-    differ = 0
-    for name, command, _ in chosen:
+    differ, rows = 0, []
+    for name, command, script in chosen:
         if command is None:
-            print(f"{name}: not rerunnable (its first line names no `python scripts/...` command)")
-            continue
-        verdict, diff = rerun(name, command, results, a.timeout)
+            verdict, diff = "not rerunnable (its first line names no `python scripts/...` command)", []
+        else:
+            verdict, diff = rerun(name, command, results, a.timeout)
         differ += verdict.startswith("differs")
+        rows.append(f"| `{name}` | {f'`{script}`' if script else '—'} | {verdict} |")
         print(f"{name}: {verdict}", flush=True)
         if diff and a.show_diff:
             print("\n".join(diff[2:]))
+    if a.section:
+        cmd = "python scripts/results/regenerate.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+        publish(str(results), a.section, [f"Produced {datetime.date.today()} on {machine()} by `{cmd}`:", "",
+                                          "| block | written by | regenerated |", "| --- | --- | --- |", *rows])
     sys.exit(1 if differ else 0)
 
 
