@@ -230,12 +230,13 @@ def _generate(args: argparse.Namespace) -> None:
 
 
 def _import(args: argparse.Namespace) -> None:
+    from ..domains.phyre.dataset import STEPS_PER_S
     from ..domains.phyre.mask_video import import_videos
 
     ds = import_videos(args.npz, args.out)
     info = ds.summary()
     print(f"wrote {args.out}: {info['tasks']} task(s), {info['trajectories']} videos, frames "
-          f"{ds.config.stride / 60:g} s apart")
+          f"{ds.config.stride / STEPS_PER_S:g} s apart")
 
 
 def _train(args: argparse.Namespace) -> None:

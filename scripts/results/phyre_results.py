@@ -22,7 +22,7 @@ import numpy as np
 from nff_vision.core.checkpoint import load_model, read_checkpoint
 from nff_vision.domains.phyre import api, field, viz
 from nff_vision.domains.phyre.bridge import PhyreWorker
-from nff_vision.domains.phyre.dataset import PhyreDataset
+from nff_vision.domains.phyre.dataset import STEPS_PER_S, PhyreDataset
 from nff_vision.domains.phyre.masks import to_rgb
 from nff_vision.io import atomic_path, write_json
 from nff_vision.report import cached_json, epochs_run, machine, peak_rss_gib, replace_section
@@ -105,7 +105,7 @@ def model_card(ckpt: Path, res: dict, cmd: str, train_cmd: str, rss: float | Non
     setup = PhyreDataset(ck["meta"]["data"]).config if Path(ck["meta"]["data"]).exists() else None
     where = f"{setup.setup} fold {setup.fold}" if setup else f"`{ck['meta']['data']}`"
     stride = setup.stride if setup else 60  # a card written without the data: the default recording
-    recorded = f"stride {stride} (frames {stride / 60:g} s apart)"
+    recorded = f"stride {stride} (frames {stride / STEPS_PER_S:g} s apart)"
     return f"""# Model card: PHYRE vision Neural Force Field (`{ckpt}`)
 
 - **What it is**: `phyre_nff` — every object a rigid body; its 256×256 mask enters as a sparse-conv

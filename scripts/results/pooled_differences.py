@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import shlex
 import sys
@@ -31,23 +32,31 @@ from nff_vision.report import machine, publish
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@functools.lru_cache(maxsize=None)
+def merged_plan(plan_dir: str) -> tuple[list[str], dict]:
+    """A plan's tasks and merged rankings (``plan.merge``), read once however many specs name it."""
+    return json.loads((Path(plan_dir) / "plan.json").read_text())["tasks"], plan.merge(plan_dir)
+
+
+load_bench = functools.lru_cache(maxsize=None)(devbench.load)
+
+
 def ranking(spec: str) -> tuple[list[str], np.ndarray]:
     """The tasks and per-task AUCCESS ``[tasks]`` of one ranking named by ``spec`` (see the module doc)."""
     kind, _, rest = spec.partition(":")
     parts = rest.split(":")
-    if kind == "plan" and len(parts) == 2:
-        res = plan.merge(parts[0])
-        if parts[1] not in res or not isinstance(res[parts[1]], dict):
-            raise SystemExit(f"{spec}: plan {parts[0]} has no ranking {parts[1]!r}")
-        tasks = json.loads((Path(parts[0]) / "plan.json").read_text())["tasks"]
-        return tasks, np.asarray(res[parts[1]]["per_task_auccess"])
-    if kind == "bench" and len(parts) == 3:
-        bench = devbench.load(parts[0])
-        try:
+    try:
+        if kind == "plan" and len(parts) == 2:
+            tasks, res = merged_plan(parts[0])
+            if parts[1] not in res or not isinstance(res[parts[1]], dict):
+                raise SystemExit(f"{spec}: plan {parts[0]} has no ranking {parts[1]!r}")
+            return tasks, np.asarray(res[parts[1]]["per_task_auccess"])
+        if kind == "bench" and len(parts) == 3:
+            bench = load_bench(parts[0])
             res = devbench.compare(bench, [("run", parts[1])], {"run": parts[2]})
-        except ValueError as e:
-            raise SystemExit(f"{spec}: {e}") from None
-        return list(bench.tasks), np.asarray(res["runs"]["run"]["per_task_auccess"])
+            return list(bench.tasks), np.asarray(res["runs"]["run"]["per_task_auccess"])
+    except (OSError, ValueError) as e:  # a missing plan or benchmark, a corrupt record, an unknown scorer
+        raise SystemExit(f"{spec}: {e}") from None
     raise SystemExit(f"{spec!r}: a ranking is plan:DIR:RANKING or bench:BENCH:DIR:SCORER")
 
 
