@@ -114,6 +114,8 @@ def main() -> None:
     unknown = sorted(set(a.block) - {n for n, _, _ in chosen})
     if unknown:
         raise SystemExit(f"--block {unknown}: no such block in {results} (or not written by --script)")
+    if not chosen:
+        raise SystemExit(f"--script {a.script}: no block of {results} is written by these scripts")
     differ, rows = 0, []
     for name, command, script in chosen:
         if command is None:
