@@ -1,8 +1,14 @@
 """N-body speed, measured in one run: training segments/s (one process with all threads, one thread, and
-data-parallel processes of one thread each), rollout trajectories/s, and the ratio of our vectorised force
-field to a straightforward per-pair loop over the same weights.
+data-parallel processes of one thread each), rollout trajectories/s, the ratio of our vectorised force
+field to a straightforward per-pair loop over the same weights, and (with ``--official``) cross rollouts
+of the shipped checkpoint beside the official implementation's, on the same trajectories and thread.
 
     .venv/bin/python scripts/bench/bench_nbody.py [--data data/nbody] [--json out/bench_nbody.json]
+    .venv/bin/python scripts/bench/bench_nbody.py --settings "" --official DIR [--ckpt models/nbody/nff.pt]
+
+``DIR`` is a checkout of lishiqianhugh/NeuralForceField (commit 3882136); its ``nbody/models/nff.py`` is
+imported and run as its ``test.py`` runs it (torchdiffeq, Euler at the paper's step 0.005), with random
+weights of the paper's size: a rollout's cost does not depend on the weights' values.
 
 Every number is printed with the setting that produced it; ratios compare runs made here, now.
 """
@@ -53,19 +59,70 @@ def timed(fn, reps: int) -> float:
     return (time.perf_counter() - t0) / reps
 
 
-def main() -> None:
-    configure()  # nff_vision.runtime: flush denormals
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--data", default="data/nbody")
-    ap.add_argument("--batch", type=int, default=2250)
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--settings", default="verlet-bf16,verlet-fp32,rk4-bf16,euler-bf16",
-                    help="training settings to time (euler-bf16, the paper's, takes minutes and ~15 GB)")
-    ap.add_argument("--procs", type=int, default=2, help="processes of the data-parallel measurement")
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-    res: dict = {"machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads",
-                 "torch": torch.__version__}
+def load_official(root: str):
+    """The official implementation's N-body model module, imported from its checkout ``root``."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(root) / "nbody" / "models" / "nff.py"
+    if not path.is_file():
+        raise SystemExit(f"--official: {path} does not exist (a checkout of lishiqianhugh/NeuralForceField)")
+    spec = importlib.util.spec_from_file_location("official_nbody_nff", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def official_state(traj) -> torch.Tensor:
+    """``[S, N, 7]`` the official model's state (mass, position, velocity) at frame 0; padding has mass 0."""
+    m = traj.ctx["mass"] * (traj.ctx["movable"] > 0)
+    return torch.cat([m[..., None], traj.q[:, 0], traj.qd[:, 0]], -1).float()
+
+
+def side_by_side(a, res: dict) -> None:
+    """Cross rollouts (150 frames) of ``a.side_n`` trajectories, ``a.side_batch`` at a time: the shipped
+    checkpoint with its test-time integrator (and each ``--integrator``) against the official
+    implementation at Euler ``a.official_step``, one after the other in this process."""
+    from nff_vision.core import runner
+    from nff_vision.core.checkpoint import load_model
+    from nff_vision.core.integrate import IntegratorConfig
+
+    official = load_official(a.official)
+    traj = load_trajectories(f"{a.data}/cross.npz").truncate(150).select(slice(0, a.side_n))
+    print(f"\ncross rollouts, {len(traj)} trajectories x 150 frames, batches of {a.side_batch}, "
+          f"{torch.get_num_threads()} thread(s), no grad, fp32:")
+    torch.manual_seed(0)
+    ode = official.NeuralODE(official.ODEFunc(official.ForceFieldPredictor(3, 7, 256)), a.official_step,
+                             method="euler")
+    times = torch.linspace(0, 150 * 0.1, 150)  # the official test.py's time grid
+
+    def run_official():
+        with torch.no_grad():
+            for i in range(0, len(traj), a.side_batch):
+                ode(official_state(traj.select(slice(i, i + a.side_batch))), times)
+
+    t0 = time.perf_counter()
+    run_official()
+    t_off = time.perf_counter() - t0
+    rates = {f"official, euler {a.official_step}": len(traj) / t_off}
+    for spec in [None, *a.integrator]:
+        model = load_model(a.ckpt, integrator=IntegratorConfig.parse(spec) if spec else None, domain="nbody")
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            _, nfe = runner.rollout(model, traj, 150, a.side_batch)
+        name = "ours, " + (spec or "the checkpoint's test integrator")
+        rates[name] = len(traj) / (time.perf_counter() - t0)
+        res[f"cross_evaluations_per_frame[{name}]"] = nfe
+    base = rates[f"official, euler {a.official_step}"]
+    for name, rate in rates.items():
+        res[f"cross_rollout_traj_per_s[{name}]"] = rate
+        res[f"cross_rollout_speedup_vs_official[{name}]"] = rate / base
+        nfe = res.get(f"cross_evaluations_per_frame[{name}]", 1 / a.official_step / 10)
+        print(f"  {name:<44} {rate:8.2f} trajectories/s  {nfe:5.1f} evaluations/frame  {rate / base:6.1f}x official")
+
+
+def throughput(a, res: dict) -> None:
+    """Training segments/s per setting, data parallel, rollouts of a fresh field, vectorised vs loop."""
     train = load_trajectories(f"{a.data}/train.npz")
     segs = segments(train, 5)
     print(f"{len(train)} training trajectories -> {len(segs)} five-frame segments; batch {a.batch}")
@@ -132,6 +189,36 @@ def main() -> None:
         res[f"field_speedup_vs_loop[{split}]"] = tl / tv
         print(f"  {split:<6} {len(traj)} scenes, {pairs} pairs: vectorised {tv * 1e3:7.2f} ms, loop {tl * 1e3:7.2f} ms,"
               f" ratio {tl / tv:5.1f}x")
+
+
+def main() -> None:
+    configure()  # nff_vision.runtime: flush denormals
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default="data/nbody")
+    ap.add_argument("--batch", type=int, default=2250)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--settings", default="verlet-bf16,verlet-fp32,rk4-bf16,euler-bf16",
+                    help="training settings to time (euler-bf16, the paper's, takes minutes and ~15 GB)")
+    ap.add_argument("--procs", type=int, default=2, help="processes of the data-parallel measurement")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--official", default=None, metavar="DIR",
+                    help="a checkout of lishiqianhugh/NeuralForceField: time cross rollouts side by side with it")
+    ap.add_argument("--ckpt", default="models/nbody/nff.pt", help="the checkpoint timed beside the official code")
+    ap.add_argument("--integrator", action="append", default=[], metavar="METHOD[:STEP]",
+                    help="also time the checkpoint under this test-time integrator (repeatable)")
+    ap.add_argument("--official-step", type=float, default=0.005, help="the official Euler step (the paper's 0.005)")
+    ap.add_argument("--side-n", type=int, default=50, help="cross trajectories of the side-by-side timing")
+    ap.add_argument("--side-batch", type=int, default=64, help="trajectories per rollout batch, both sides")
+    ap.add_argument("--side-only", action="store_true", help="time only the side-by-side rollouts (needs --official)")
+    a = ap.parse_args()
+    if a.side_only and not a.official:
+        raise SystemExit("--side-only needs --official DIR")
+    res: dict = {"machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads",
+                 "torch": torch.__version__}
+    if not a.side_only:
+        throughput(a, res)
+    if a.official:
+        side_by_side(a, res)
     if a.json:
         write_json(a.json, res)
         print(f"wrote {a.json}")
