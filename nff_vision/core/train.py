@@ -74,6 +74,13 @@ class TrainConfig:
     # rest of the schedule is halved; the epoch's steps stay spent, so the schedule's length is unchanged.
     # Until it triggers a run is the same as without it. 0 = none. Not in the paper.
     rollback: float = 0.0
+    # training noise: Gaussian noise of this std (the state's position units; velocities: ``input_noise_velocity``,
+    # per second) on the first frame of every training segment, movable objects only, while the targets stay
+    # the real frames, so the model learns to bring a slightly wrong state back onto the real motion (as
+    # learning_to_simulate's noise keeps long rollouts stable); validation is never perturbed. 0 = none (the
+    # paper's). Not in the paper.
+    input_noise: float = 0.0
+    input_noise_velocity: float = 0.0
 
     def __post_init__(self) -> None:
         for name, low in (("epochs", 1), ("segment", 2), ("segment_stride", 1), ("batch_size", 1)):
@@ -92,6 +99,9 @@ class TrainConfig:
                              f"got {self.rollback}")
         if not self.robust_scale >= 0:
             raise ValueError(f"train.robust_scale must be >= 0 (0 = plain MSE), got {self.robust_scale}")
+        for name in ("input_noise", "input_noise_velocity"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"train.{name} must be >= 0 (0 = no noise), got {getattr(self, name)}")
 
 
 def lr_schedule(opt: torch.optim.Optimizer, cfg: TrainConfig, total_steps: int,
@@ -139,10 +149,27 @@ def warn_if_emulated_bf16(cfg: TrainConfig, device: torch.device) -> None:
                       stacklevel=3)
 
 
+def noisy_start(batch: Trajectories, std_q: float, std_qd: float) -> Trajectories:
+    """``batch`` with Gaussian noise of std ``std_q`` on the first frame's positions ``q[:, 0]`` and ``std_qd``
+    on its velocities, on valid objects that can move (``ctx["movable"]`` where the domain has it); the
+    later frames are the same tensors' values, unchanged."""
+    moving = batch.valid.to(batch.q.dtype)
+    if "movable" in batch.ctx:
+        moving = moving * (batch.ctx["movable"] > 0).to(moving.dtype)
+    m = moving[..., None]  # [B, N, 1]
+    q, qd = batch.q.clone(), batch.qd.clone()
+    q[:, 0] += std_q * torch.randn_like(q[:, 0]) * m
+    qd[:, 0] += std_qd * torch.randn_like(qd[:, 0]) * m
+    return dataclasses.replace(batch, q=q, qd=qd)
+
+
 def segment_loss(model: nn.Module, batch: Trajectories, cfg: TrainConfig) -> torch.Tensor:
     ctx = torch.autocast(batch.q.device.type, dtype=torch.bfloat16) if cfg.autocast_bf16 else contextlib.nullcontext()
+    start = batch
+    if model.training and (cfg.input_noise or cfg.input_noise_velocity):
+        start = noisy_start(batch, cfg.input_noise, cfg.input_noise_velocity)
     with ctx:
-        q, qd = model.simulate(batch)
+        q, qd = model.simulate(start)
     per_segment = cfg.robust_scale > 0
     loss = masked_mse(q.float(), batch.q, batch.valid, per_segment)
     if cfg.velocity_weight:

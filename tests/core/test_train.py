@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from nff_vision.core.data import Trajectories
-from nff_vision.core.train import TrainConfig, epoch_order, lr_schedule, masked_mse, robust_mean
+from nff_vision.core.train import TrainConfig, epoch_order, lr_schedule, masked_mse, noisy_start, robust_mean, segment_loss
 
 from ..paths import MODELS
 
@@ -112,6 +112,40 @@ def test_robust_loss_is_mse_for_small_errors_and_caps_an_outliers_gradient():
     assert err.grad[3] < 1e-3 * err.grad[0]  # under plain MSE all four would weigh the same
     with pytest.raises(ValueError, match="train.robust_scale"):
         TrainConfig(robust_scale=-1.0)
+
+
+class Echo(torch.nn.Module):
+    """A "model" whose rollout is the segment it is started from, so a loss measures the start's noise."""
+
+    def simulate(self, batch):
+        self.started = batch
+        return batch.q, batch.qd
+
+
+def test_training_noise_moves_only_the_first_frame_of_movable_objects_and_only_in_training():
+    torch.manual_seed(0)
+    S, T, N = 4000, 3, 3
+    q, qd = torch.rand(S, T, N, 2), torch.rand(S, T, N, 2)
+    valid = torch.tensor([True, True, False]).expand(S, N)  # slot 2 is padding
+    movable = torch.tensor([1.0, 0.0, 1.0]).expand(S, N)  # object 1 is static
+    batch = Trajectories(q, qd, torch.full((S,), T), valid, 0.1, {"movable": movable})
+    noisy = noisy_start(batch, 0.01, 0.5)
+    dq, dqd = noisy.q - q, noisy.qd - qd
+    assert dq[:, 0, 0].std().item() == pytest.approx(0.01, rel=0.05)  # the movable object, first frame
+    assert dqd[:, 0, 0].std().item() == pytest.approx(0.5, rel=0.05)
+    assert dq[:, 0, 1:].abs().max() == 0 and dqd[:, 0, 1:].abs().max() == 0  # static and padding untouched
+    assert dq[:, 1:].abs().max() == 0 and dqd[:, 1:].abs().max() == 0  # the targets stay the real frames
+    assert batch.q is q and torch.equal(batch.q, q)  # the batch itself is not modified
+
+    cfg = TrainConfig(input_noise=0.01, velocity_weight=0.0)
+    echo = Echo()
+    echo.train()
+    loss = segment_loss(echo, batch, cfg)  # the start's noise, counted at frame 0 of 1 valid object of 2
+    assert loss.item() == pytest.approx(0.01 ** 2 / (2 * T), rel=0.1)
+    echo.eval()
+    assert segment_loss(echo, batch, cfg).item() == 0.0 and echo.started is batch  # validation: never perturbed
+    with pytest.raises(ValueError, match="train.input_noise_velocity"):
+        TrainConfig(input_noise_velocity=-1.0)
 
 
 def schedule(cfg: TrainConfig, steps: int) -> list[float]:
