@@ -1,13 +1,15 @@
 """N-body speed, measured in one run: training segments/s (one process with all threads, one thread, and
 data-parallel processes of one thread each), rollout trajectories/s, the ratio of our vectorised force
-field to a straightforward per-pair loop over the same weights, and (with ``--official``) cross rollouts
-of the shipped checkpoint beside the official implementation's, on the same trajectories and thread.
+field to a straightforward per-pair loop over the same weights, and (with ``--official``) the shipped
+checkpoint's within and cross rollouts and cross planning beside the official implementation's, on the
+same trajectories and thread.
 
     .venv/bin/python scripts/bench/bench_nbody.py [--data data/nbody] [--json out/bench_nbody.json]
-    .venv/bin/python scripts/bench/bench_nbody.py --settings "" --official DIR [--ckpt models/nbody/nff.pt]
+    .venv/bin/python scripts/bench/bench_nbody.py --side-only --official DIR [--ckpt models/nbody/nff.pt] \
+        [--integrator adaptive:1e-5:own] [--section nbody-vs-official]
 
 ``DIR`` is a checkout of lishiqianhugh/NeuralForceField (commit 3882136); its ``nbody/models/nff.py`` is
-imported and run as its ``test.py`` runs it (torchdiffeq, Euler at the paper's step 0.005), with random
+imported and run as its ``test.py`` and ``planning.py`` run it (torchdiffeq, Euler at the README's step 0.005), with random
 weights of the paper's size: a rollout's cost does not depend on the weights' values.
 
 Every number is printed with the setting that produced it; ratios compare runs made here, now.
@@ -15,6 +17,8 @@ Every number is printed with the setting that produced it; ratios compare runs m
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import datetime
 import platform
 import time
 
@@ -79,46 +83,97 @@ def official_state(traj) -> torch.Tensor:
     return torch.cat([m[..., None], traj.q[:, 0], traj.qd[:, 0]], -1).float()
 
 
-def side_by_side(a, res: dict) -> None:
-    """Cross rollouts (150 frames) of ``a.side_n`` trajectories, ``a.side_batch`` at a time: the shipped
-    checkpoint with its test-time integrator (and each ``--integrator``) against the official
-    implementation at Euler ``a.official_step``, one after the other in this process."""
+# the side-by-side workloads: (name, split, frames, backward): Table 1's within [0,3T] and cross rollouts, and
+# Table 3's cross planning (the state at step 50 integrated back to t = 0)
+WORKLOADS = (("within rollouts", "within", 150, False), ("cross rollouts", "cross", 150, False),
+             ("cross planning", "cross", 50, True))
+
+
+def integrator_spec(i: dict) -> str:
+    """The ``--integrator`` spelling of a saved integrator dict (``adaptive:1e-05:own``, ``verlet:0.1``)."""
+    if i["method"] != "adaptive":
+        return f"{i['method']}:{i['step_size']:g}"
+    return f"adaptive:{i['tol']:g}" + (":own" if i.get("norm") == "own" else "")
+
+
+def official_seconds(ode, traj, frames: int, backward: bool, batch: int) -> float:
+    """Wall seconds of the official model's rollouts of ``traj``, ``batch`` at a time, on its own time grid
+    (test.py's ``linspace(0, 0.1 T, T)``, flipped and started from frame ``T - 1`` as planning.py does)."""
+    times = torch.linspace(0, frames * 0.1, frames)
+    t0 = time.perf_counter()
+    with torch.no_grad():
+        for i in range(0, len(traj), batch):
+            part = traj.select(slice(i, i + batch))
+            if backward:
+                part = dataclasses.replace(part, q=part.q[:, frames - 1:frames], qd=part.qd[:, frames - 1:frames])
+            ode(official_state(part), torch.flip(times, [0]) if backward else times)
+    return time.perf_counter() - t0
+
+
+def our_seconds(model, traj, frames: int, backward: bool, batch: int) -> tuple[float, float]:
+    """Wall seconds of our rollouts (or backward recoveries, ``nbody.api.backward_plan``) of ``traj`` and the
+    force evaluations per frame."""
     from nff_vision.core import runner
-    from nff_vision.core.checkpoint import load_model
+    from nff_vision.domains.nbody.api import backward_plan
+
+    t0 = time.perf_counter()
+    if backward:
+        nfe = 0.0
+        for i in range(0, len(traj), batch):
+            backward_plan(model, traj.select(slice(i, i + batch)), frames - 1)
+            nfe += model.last_nfe
+        nfe /= -(-len(traj) // batch) * (frames - 1)
+    else:
+        with torch.no_grad():
+            _, nfe = runner.rollout(model, traj, frames, batch)
+    return time.perf_counter() - t0, nfe
+
+
+def side_by_side(a, res: dict) -> None:
+    """``WORKLOADS`` on the first ``a.side_n`` trajectories of each split, ``a.side_batch`` at a time: the
+    checkpoint with its test-time integrator (and each ``--integrator``) against the official implementation
+    at Euler ``a.official_step``, one after the other in this process, on this thread count."""
+    from nff_vision.core.checkpoint import load_model, read_checkpoint
     from nff_vision.core.integrate import IntegratorConfig
+    from nff_vision.report import machine, publish
 
     official = load_official(a.official)
-    traj = load_trajectories(f"{a.data}/cross.npz").truncate(150).select(slice(0, a.side_n))
-    print(f"\ncross rollouts, {len(traj)} trajectories x 150 frames, batches of {a.side_batch}, "
-          f"{torch.get_num_threads()} thread(s), no grad, fp32:")
     torch.manual_seed(0)
     ode = official.NeuralODE(official.ODEFunc(official.ForceFieldPredictor(3, 7, 256)), a.official_step,
                              method="euler")
-    times = torch.linspace(0, 150 * 0.1, 150)  # the official test.py's time grid
-
-    def run_official():
-        with torch.no_grad():
-            for i in range(0, len(traj), a.side_batch):
-                ode(official_state(traj.select(slice(i, i + a.side_batch))), times)
-
-    t0 = time.perf_counter()
-    run_official()
-    t_off = time.perf_counter() - t0
-    rates = {f"official, euler {a.official_step}": len(traj) / t_off}
-    for spec in [None, *a.integrator]:
-        model = load_model(a.ckpt, integrator=IntegratorConfig.parse(spec) if spec else None, domain="nbody")
-        t0 = time.perf_counter()
-        with torch.no_grad():
-            _, nfe = runner.rollout(model, traj, 150, a.side_batch)
-        name = "ours, " + (spec or "the checkpoint's test integrator")
-        rates[name] = len(traj) / (time.perf_counter() - t0)
-        res[f"cross_evaluations_per_frame[{name}]"] = nfe
-    base = rates[f"official, euler {a.official_step}"]
-    for name, rate in rates.items():
-        res[f"cross_rollout_traj_per_s[{name}]"] = rate
-        res[f"cross_rollout_speedup_vs_official[{name}]"] = rate / base
-        nfe = res.get(f"cross_evaluations_per_frame[{name}]", 1 / a.official_step / 10)
-        print(f"  {name:<44} {rate:8.2f} trajectories/s  {nfe:5.1f} evaluations/frame  {rate / base:6.1f}x official")
+    specs = [None, *a.integrator]
+    models = {spec: load_model(a.ckpt, integrator=IntegratorConfig.parse(spec) if spec else None, domain="nbody")
+              for spec in specs}
+    own = read_checkpoint(a.ckpt).get("test_integrator")
+    names = {spec: spec or (f"{integrator_spec(own)} (the checkpoint's)" if own else "the checkpoint's") for spec in specs}
+    threads = torch.get_num_threads()
+    print(f"\nside by side with the official implementation ({a.side_n} trajectories per workload, batches of "
+          f"{a.side_batch} (official {a.official_batch}), {threads} thread(s), no grad, fp32):")
+    rows = []
+    for work, split, frames, backward in WORKLOADS:
+        traj = load_trajectories(f"{a.data}/{split}.npz").truncate(frames).select(slice(0, a.side_n))
+        t_off = official_seconds(ode, traj, frames, backward, a.official_batch)
+        res[f"seconds[{work}, official]"] = t_off
+        print(f"  {work}: official, euler {a.official_step}: {t_off:8.1f} s")
+        for spec in specs:
+            sec, nfe = our_seconds(models[spec], traj, frames, backward, a.side_batch)
+            key = f"{work}, {names[spec]}"
+            res[f"seconds[{key}]"], res[f"evaluations_per_frame[{key}]"] = sec, nfe
+            res[f"speedup_vs_official[{key}]"] = t_off / sec
+            print(f"  {work}: ours, {names[spec]:<34} {sec:8.1f} s  {nfe:5.1f} evaluations/frame  "
+                  f"{t_off / sec:6.1f}x official")
+            rows.append(f"| {work} | {names[spec]} | {nfe:.1f} | {sec:.1f} | {t_off:.1f} | {t_off / sec:.1f}× |")
+    if a.section:
+        cmd = " ".join(["python scripts/bench/bench_nbody.py --side-only --official DIR --ckpt", a.ckpt,
+                        *(f"--integrator {s}" for s in a.integrator), f"--side-n {a.side_n} --section {a.section}"])
+        publish(a.results, a.section, [
+            f"Produced {datetime.date.today().isoformat()} on {machine()} by `{cmd}` (DIR: a checkout of "
+            "lishiqianhugh/NeuralForceField at 3882136, its `nbody/models/nff.py` run as its `test.py` and "
+            f"`planning.py` run it, Euler {a.official_step}, 20 evaluations per frame; {a.side_n} trajectories per "
+            f"workload, batches of {a.side_batch} (official: {a.official_batch}, its README's), {threads} thread(s), both sides one after the other in one "
+            "process; the ratio is of this run):", "",
+            "| workload | our integrator | our evaluations / frame | our s | official s | speed-up |",
+            "| --- | --- | --- | --- | --- | --- |", *rows])
 
 
 def throughput(a, res: dict) -> None:
@@ -208,8 +263,12 @@ def main() -> None:
                     help="also time the checkpoint under this test-time integrator (repeatable)")
     ap.add_argument("--official-step", type=float, default=0.005, help="the official Euler step (the paper's 0.005)")
     ap.add_argument("--side-n", type=int, default=50, help="cross trajectories of the side-by-side timing")
-    ap.add_argument("--side-batch", type=int, default=64, help="trajectories per rollout batch, both sides")
+    ap.add_argument("--side-batch", type=int, default=64,
+                    help="our trajectories per rollout batch (our evaluation's, nbody DOMAIN.rollout_batch)")
+    ap.add_argument("--official-batch", type=int, default=200, help="the official test.py's --batch_size (its README's)")
     ap.add_argument("--side-only", action="store_true", help="time only the side-by-side rollouts (needs --official)")
+    ap.add_argument("--section", default="", help="docs/RESULTS.md markers the side-by-side table goes between")
+    ap.add_argument("--results", default="docs/RESULTS.md", help="the file --section writes into")
     a = ap.parse_args()
     if a.side_only and not a.official:
         raise SystemExit("--side-only needs --official DIR")

@@ -50,7 +50,11 @@ def output_name(mc: dict) -> str:
 def integration(ck: dict) -> str:
     """``verlet step 0.1``, or, for a checkpoint with a test-time integrator (``nff checkpoint integrator``),
     ``trained with verlet step 0.1, evaluated and planned with verlet step 0.01``."""
-    name = lambda i: f"{i['method']} tol {i['tol']:g}" if i["method"] == "adaptive" else f"{i['method']} step {i['step_size']:g}"  # noqa: E731
+    def name(i: dict) -> str:
+        if i["method"] != "adaptive":
+            return f"{i['method']} step {i['step_size']:g}"
+        return f"adaptive tol {i['tol']:g}" + (", every trajectory on its own steps" if i.get("norm") == "own" else "")
+
     trained = name(ck["model_config"]["integrator"])
     test = ck.get("test_integrator")
     return trained if test is None else f"trained with {trained}, evaluated and planned with {name(test)}"
