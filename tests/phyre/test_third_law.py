@@ -1,4 +1,5 @@
 """Newton's third law between movable objects in the vision NFF (``PhyreNFFConfig.third_law``)."""
+import numpy as np
 import pytest
 import torch
 
@@ -64,3 +65,42 @@ def test_the_first_runs_boolean_third_law_reads_as_force_and_a_wrong_law_is_name
     assert PhyreNFFConfig(third_law=True).third_law == "force" and PhyreNFFConfig(third_law=False).third_law == "off"
     with pytest.raises(ValueError, match="third_law must be one of"):
         PhyreNFFConfig(third_law="true")
+
+
+@pytest.mark.parametrize("law", ["off", "force"])
+def test_pair_terms_sum_to_the_force_and_the_probe_measures_the_third_law(law):
+    """``pair_terms`` is what ``forward`` sums (plus gravity, times the mass); the pair-force probe's imbalance
+    of two touching balls is 0 under the law and clearly not without it (two independent evaluations)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "pair_forces", Path(__file__).parents[2] / "scripts" / "studies" / "phyre_pair_forces.py")
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    model, q0, ctx = scene([(10.0, GRAY, 110.0, 150.0), (20.0, GRAY, 140.5, 150.0)], project=False, third_law=law)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        for p in model.force.field.parameters():
+            p.add_(torch.randn_like(p) * 0.05)  # a field whose two directions of a pair differ
+        model.force.field.out.bias[0] = 2.0  # contacts well above the untrained ~0.1 scene units / s²
+        qd = torch.tensor([[[0.2, 0.0, 0.0], [0.0, 0.0, 0.0]]])
+        ctx = model.prepare(ctx, q0)
+        pr = model.force.pair_terms(q0, qd, ctx)
+        total = torch.zeros(1, 2, 3).index_put_((pr["b"], pr["q"]), pr["acc"], accumulate=True)
+        total[..., 1] += model.force.gravity
+        total[..., 2] *= ctx["extent"]
+        torch.testing.assert_close(model.force(q0, qd, ctx), total * ctx["mass"])
+    pair = (pr["s"] < 2).numpy()
+    assert pair.sum() == 2  # the balls are 0.5 px apart: both directions are evaluated
+    t = {"b": pr["b"].numpy()[pair], "q": pr["q"].numpy()[pair], "s": pr["s"].numpy()[pair],
+         "gap": pr["gap"].numpy()[pair], "acc": pr["acc"].double().numpy()[pair],
+         "area": ctx["area"][0].double().numpy(), "movable": np.array([True, True]), "disc": np.array([True, True]),
+         "rho": ctx["extent"][0].double().numpy(), "gravity": float(model.force.gravity.detach()),
+         "qd": np.zeros((1, 2, 3)), "dt": 0.1}
+    imbalance = probe.measure(t)["imbalance"]
+    assert len(imbalance) == 1
+    if law == "force":
+        assert float(imbalance[0]) == pytest.approx(0.0, abs=1e-5)
+    else:
+        assert float(imbalance[0]) > 0.05

@@ -258,13 +258,15 @@ def evaluate(ckpt: str | os.PathLike, data_dir: str | os.PathLike, shards: list[
     return res
 
 
-def action_shard(worker, task_id: str, action: np.ndarray) -> Shard:
-    """The real simulator's rollout of one action on one task, as a one-rollout shard (frames 1 s apart)."""
+def action_shard(worker, task_id: str, action: np.ndarray, stride: int = 60) -> Shard:
+    """The real simulator's rollout of one action on one task, as a one-rollout shard (frames ``stride``
+    simulator steps apart; the default, 1 s)."""
     handle, _, _ = worker.init([task_id])
-    roll = worker.collect_one(handle, 0, action)
+    roll = worker.collect_one(handle, 0, action, stride=stride)
     if roll is None:
         raise ValueError(f"action {list(action)} is invalid for task {task_id} (the ball overlaps an object)")
-    return Shard(Path(task_id), shard_arrays(task_id, roll, action, np.array([-1]), GenerateConfig().frames))
+    frames = GenerateConfig(stride=stride).frames
+    return Shard(Path(task_id), shard_arrays(task_id, roll, action, np.array([-1]), frames), stride=stride)
 
 
 def rollout_frames(model, worker, task_id: str, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:

@@ -100,6 +100,19 @@ class Bench:
         seen = set(other.tasks)
         return self.select([t for t in self.tasks if t not in seen])
 
+    def first_solutions(self, cache: np.ndarray, per_template: int) -> list[tuple[str, np.ndarray]]:
+        """``(task, action)``: the first solving candidate (in cache order) of the first ``per_template``
+        tasks of each template that have one; ``cache`` ``[K, 3]`` is the action cache the benchmark indexes."""
+        out, taken = [], {}
+        for s, task in enumerate(self.tasks):
+            template = template_of(task)
+            index, status = self.task(s)
+            if taken.get(template, 0) >= per_template or not (status == 1).any():
+                continue
+            out.append((task, cache[index[int(np.argmax(status == 1))]]))
+            taken[template] = taken.get(template, 0) + 1
+        return out
+
 
 def choose_tasks(fold: dict, cfg: BenchConfig) -> list[str]:
     """The benchmark's tasks of a ``get_fold`` result, template by template."""

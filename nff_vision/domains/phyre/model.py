@@ -176,17 +176,31 @@ class PhyreForce(nn.Module):
         return self.encoder(masks)[inverse.to(obj_id.device)]
 
     def forward(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``[B, N, 3]`` from states ``[B, N, 3]`` and a context completed by ``PhyreSimulator.prepare``."""
+        """``[B, N, 3]`` from states ``[B, N, 3]`` and a context completed by ``PhyreSimulator.prepare``:
+        the pairs' contact accelerations summed per query, plus gravity, times the mass (``LearnedSimulator``
+        divides by it again)."""
         B, N = q.shape[:2]
+        pr = self.pair_terms(q, qd, ctx)
+        acc = pr["acc"].new_zeros(B * N, 3).index_add_(0, pr["b"] * N + pr["q"], pr["acc"]).view(B, N, 3)
+        acc = acc + torch.stack([torch.zeros_like(self.gravity), self.gravity, torch.zeros_like(self.gravity)])
+        rho = ctx["extent"]
+        acc = acc * torch.stack([torch.ones_like(rho), torch.ones_like(rho), rho], -1)  # angle coordinate ρθ
+        return acc * ctx["mass"]
+
+    def pair_terms(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Every touching pair ``(b, q, s)`` (``touching_pairs``; source ``s >= N``: a wall) with ``acc``
+        ``[P, 3]``: the linear acceleration (scene units / s²) and angular acceleration (rad / s²) that the
+        source gives the query, gravity excepted. What ``forward`` sums; a probe reads it pair by pair."""
+        N = q.shape[1]
         obj = self.objects(q, qd, ctx)
         pr = self.touching_pairs(q, qd, ctx, obj)
         b, qi, si = pr["b"], pr["q"], pr["s"]
         # only sources that take part in a pair go through the branch network
         used, s_idx = torch.unique(b * (N + N_WALLS) + si, return_inverse=True)
         src = self.sources(used, qd, ctx, obj)[None]  # [1, U, Fb]
-        raw = self.field.forward_pairs(src, pr["features"], torch.zeros_like(b), b * N + qi, s_idx, B * N,
+        raw = self.field.forward_pairs(src, pr["features"], torch.zeros_like(b), b * N + qi, s_idx, q.shape[0] * N,
                                        query_term=ctx["query_term"], reduce=False)  # [P, 3]
-        return self.contact_law(raw, pr, obj, ctx)
+        return {**pr, "acc": self.contact_law(raw, pr, obj, ctx)}
 
     @property
     def projects(self) -> bool:
@@ -311,7 +325,8 @@ class PhyreForce(nn.Module):
     def touching_pairs(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor],
                        obj: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Pairs ``(b, q, s)`` whose surfaces are within ``contact_margin`` (source ``s >= N``: a wall), their
-        contact frame (``normal``, ``tangent``, ``arm``) and trunk features ``[P, PAIR_FEATURES]``."""
+        contact frame (``normal``, ``tangent``, ``arm``), ``gap`` (scene units) and trunk features
+        ``[P, PAIR_FEATURES]``."""
         rho, omega, cos, sin = obj["rho"], obj["omega"], obj["cos"], obj["sin"]
         N = q.shape[1]
         g = self.pair_geometry(q, ctx, obj)
@@ -337,17 +352,18 @@ class PhyreForce(nn.Module):
                               (v_rel * n).sum(-1, keepdim=True), (v_rel * tangent).sum(-1, keepdim=True),
                               cos[b, qi, None], sin[b, qi, None], q_omega[:, None], s_cos[:, None], s_sin[:, None],
                               s_omega[:, None], torch.where(is_wall, zero, rho[b, obj_s])[:, None]], -1)
-        out = {"b": b, "q": qi, "s": si, "normal": n, "tangent": tangent, "arm": arm, "features": features}
+        out = {"b": b, "q": qi, "s": si, "normal": n, "tangent": tangent, "arm": arm, "gap": geo["gap"][near],
+               "features": features}
         if self.cfg.third_law != "off":
             out["rev"] = reverse_pairs(b, qi, si, N, ctx["movable"])
         return out
 
     def contact_law(self, raw: torch.Tensor, pr: dict[str, torch.Tensor], obj: dict[str, torch.Tensor],
                     ctx: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Generalised force ``[B, N, 3]`` from every pair's DeepONet term ``raw`` ``[P, 3]``: repulsion along
-        the normal, friction along the tangent, both acting at the contact point (hence a torque), plus (with
-        ``free_torque``) a free torque per unit inertia; then gravity."""
-        B, N = obj["rho"].shape
+        """``[P, 3]`` each pair's linear and angular acceleration of its query from the pair's DeepONet term
+        ``raw`` ``[P, 3]``: repulsion along the normal, friction along the tangent, both acting at the contact
+        point (hence a torque), plus (with ``free_torque``) a free torque per unit inertia."""
+        N = obj["rho"].shape[1]
         b, qi, n, arm = pr["b"], pr["q"], pr["normal"], pr["arm"]
         scale = self.cfg.force_scale
         a = pair_acceleration(raw, n, pr["tangent"], self.cfg)  # [P, 2]
@@ -358,12 +374,7 @@ class PhyreForce(nn.Module):
         alpha = m_over_i * (arm[:, 0] * a[:, 1] - arm[:, 1] * a[:, 0])
         if self.cfg.free_torque:
             alpha = alpha + saturate(raw[:, 2] * scale, self.cfg.accel_max) / obj["rho"][b, qi]
-        per_pair = torch.cat([a, alpha[:, None]], -1)
-        acc = per_pair.new_zeros(B * N, 3).index_add_(0, b * N + qi, per_pair).view(B, N, 3)
-        acc = acc + torch.stack([torch.zeros_like(self.gravity), self.gravity, torch.zeros_like(self.gravity)])
-        rho = obj["rho"]
-        acc = acc * torch.stack([torch.ones_like(rho), torch.ones_like(rho), rho], -1)  # angle coordinate ρθ
-        return acc * ctx["mass"]  # LearnedSimulator divides by the mass again
+        return torch.cat([a, alpha[:, None]], -1)
 
     def contact(self, q_pos, q_cos, q_sin, b, qi, s_pos, s_cos, s_sin, s_kind, s_radius, s_grid, ctx):
         """``contact.pair_contact`` for every pair; a disc query (one sample: its centre) is evaluated at one
