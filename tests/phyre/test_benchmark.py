@@ -1,10 +1,11 @@
 """``nff phyre benchmark``: every stage of a fold from one command, resumable per stage, at a tiny size."""
 import json
+import shutil
 
 import pytest
 
 from nff_vision.cli.main import main
-from nff_vision.domains.phyre.benchmark import STAGES, parse_folds
+from nff_vision.domains.phyre.benchmark import STAGES, data_digest, parse_folds
 
 TINY = ["--folds", "1", "--templates", "2", "--tasks-per-template", "2", "--actions-per-task", "4",
         "--max-scan", "600", "--workers", "1", "--nff-set", "train.epochs=1", "--classifier-set", "train.epochs=1",
@@ -32,6 +33,28 @@ def test_a_fold_runs_every_stage_records_its_cost_and_resumes_without_redoing_an
     assert logs == {s: (out / "fold1" / f"{s}.log").read_text() for s in STAGES}
     assert main(["phyre", "benchmark", "--out", str(out), *TINY[:-2], "--plan-tasks-per-template", "2"]) == 2
     assert "belongs to a benchmark with another config" in capsys.readouterr().err
+
+    # a fresh checkout of a committed run: no data (ignored by the fold's .gitignore), a stage still to do
+    assert (out / "fold1" / ".gitignore").read_text() == "data/\n"
+    digest = stages["generate"]["digest"]
+    assert len(digest) == 64
+    shutil.rmtree(out / "fold1" / "data")
+    del stages["train-classifier"]
+    (out / "fold1" / "stages.json").write_text(json.dumps(stages))
+    assert main(["phyre", "benchmark", "--out", str(out), *TINY]) == 0
+    assert "the fold's data is missing, generating it again" in capsys.readouterr().out
+    again = json.loads((out / "fold1" / "stages.json").read_text())
+    assert set(again) == {*STAGES, "regenerated"} and again["generate"]["digest"] == digest
+    assert data_digest(out / "fold1" / "data") == digest  # the same data, byte for byte
+
+    # regenerated data that differs from the recorded digest is refused, naming both digests
+    shutil.rmtree(out / "fold1" / "data")
+    del again["train-classifier"]
+    again["generate"]["digest"] = "0" * 64
+    (out / "fold1" / "stages.json").write_text(json.dumps(again))
+    assert main(["phyre", "benchmark", "--out", str(out), *TINY]) == 2
+    err = capsys.readouterr().err
+    assert f"regenerated data has digest {digest}" in err and "recorded " + "0" * 64 in err
 
 
 def test_folds_are_read_as_ranges_or_lists_and_a_bad_one_is_named(capsys):

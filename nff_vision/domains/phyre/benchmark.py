@@ -12,6 +12,11 @@ Layout of ``out``: ``benchmark.json`` (the config, which a resumed run must repe
 ``fold<F>/{data, nff, classifier, plan}`` plus ``fold<F>/stages.json`` (a stage is skipped once recorded
 done). A stage killed midway is simply run again: every verb resumes by itself. Folds shard over processes
 or machines (``shard = (i, n)``: folds ``i::n``); ``merge`` reads every fold's ``plan.json``.
+
+Everything but ``data`` is small, so ``out`` can live in a git checkout and be committed as the run goes (each
+fold holds a ``.gitignore`` of ``data/``): a fresh checkout then resumes where the commit left off. The
+generate stage records its data's digest; where a later stage still needs the data and finds none, the data
+is generated again and must repeat that digest.
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ from ...io import read_json, write_json
 
 ROOT = Path(__file__).resolve().parents[3]
 STAGES = ("generate", "train", "train-classifier", "plan")
+NEEDS_DATA = ("train", "train-classifier")
 SETUPS = ("ball_cross_template", "ball_within_template")
 
 
@@ -43,9 +49,9 @@ class BenchmarkConfig:
     tasks_per_template: int = 20
     actions_per_task: int = 10
     max_scan: int = 5000
-    nff_config: str = str(ROOT / "models/phyre/config.json")
+    nff_config: str = "models/phyre/config.json"  # relative: to the working directory, else to the repository
     nff_set: tuple[str, ...] = ()  # --set overrides of the NFF training, e.g. ("train.epochs=2",)
-    classifier_config: str = str(ROOT / "models/phyre/classifier.json")
+    classifier_config: str = "models/phyre/classifier.json"
     classifier_set: tuple[str, ...] = ()
     candidates: int = 1000
     plan_tasks_per_template: int = 0  # 0 = every test task of the fold
@@ -76,6 +82,13 @@ def parse_folds(spec: str) -> tuple[int, ...]:
     return tuple(dict.fromkeys(folds))
 
 
+def config_path(path: str) -> str:
+    """``path`` as given where it exists (relative to the working directory), else the repository's file of
+    that relative name, so a benchmark directory records no machine's absolute paths."""
+    p = Path(path)
+    return path if p.exists() or p.is_absolute() else str(ROOT / p)
+
+
 def commands(cfg: BenchmarkConfig, fold: int, d: Path) -> dict[str, list[str]]:
     """The ``nff phyre`` arguments of each stage of ``fold`` in directory ``d``."""
     sets = lambda flag, xs: [flag, *xs] if xs else []  # noqa: E731
@@ -84,9 +97,9 @@ def commands(cfg: BenchmarkConfig, fold: int, d: Path) -> dict[str, list[str]]:
                      "--templates", str(cfg.templates), "--tasks-per-template", str(cfg.tasks_per_template),
                      "--actions-per-task", str(cfg.actions_per_task), "--max-scan", str(cfg.max_scan),
                      "--workers", str(cfg.workers)],
-        "train": ["train", "--data", str(d / "data"), "--config", cfg.nff_config, "--out", str(d / "nff"),
+        "train": ["train", "--data", str(d / "data"), "--config", config_path(cfg.nff_config), "--out", str(d / "nff"),
                   *sets("--set", cfg.nff_set), "--device", cfg.device],
-        "train-classifier": ["train-classifier", "--data", str(d / "data"), "--config", cfg.classifier_config,
+        "train-classifier": ["train-classifier", "--data", str(d / "data"), "--config", config_path(cfg.classifier_config),
                              "--out", str(d / "classifier"), *sets("--set", cfg.classifier_set), "--device", cfg.device],
         "plan": ["plan", "--setup", cfg.setup, "--fold", str(fold), "--candidates", str(cfg.candidates),
                  "--tasks-per-template", str(cfg.plan_tasks_per_template), "--nff", str(d / "nff" / "model.pt"),
@@ -125,17 +138,50 @@ def run(out: str | os.PathLike, cfg: BenchmarkConfig, shard: tuple[int, int] = (
     for fold in cfg.folds[i::n]:
         d = out / f"fold{fold}"
         d.mkdir(exist_ok=True)
+        if not (d / ".gitignore").exists():
+            (d / ".gitignore").write_text("data/\n")
         record_path = d / "stages.json"
         record = read_json(record_path) if record_path.exists() else {}
-        for k, (stage, args) in enumerate(commands(cfg, fold, d).items()):
+        cmds = commands(cfg, fold, d)
+        for k, (stage, args) in enumerate(cmds.items()):
+            tag = f"[{cfg.setup} fold {fold}] {k + 1}/{len(STAGES)} {stage}"
             if stage in record:
-                say(f"[{cfg.setup} fold {fold}] {k + 1}/{len(STAGES)} {stage}: done before")
+                say(f"{tag}: done before")
                 continue
-            say(f"[{cfg.setup} fold {fold}] {k + 1}/{len(STAGES)} {stage}: nff phyre {' '.join(args)}")
+            if stage in NEEDS_DATA and "generate" in record and not data_complete(d / "data"):
+                say(f"{tag}: the fold's data is missing, generating it again: nff phyre {' '.join(cmds['generate'])}")
+                again = run_stage(cmds["generate"], d / "generate.log")
+                check_digest(d / "data", record["generate"].get("digest"))
+                record.setdefault("regenerated", []).append(again)
+                write_json(record_path, record)
+            say(f"{tag}: nff phyre {' '.join(args)}")
             record[stage] = run_stage(args, d / f"{stage}.log")
+            if stage == "generate":
+                record[stage]["digest"] = data_digest(d / "data")
             write_json(record_path, record)
             say(f"[{cfg.setup} fold {fold}] {stage} done in {record[stage]['wall_s'] / 60:.1f} min, "
                 f"peak {record[stage]['peak_gib']:.2f} GiB")
+
+
+def data_digest(data: Path) -> str:
+    from .dataset import PhyreDataset
+
+    return PhyreDataset(data).digest()
+
+
+def data_complete(data: Path) -> bool:
+    """Whether ``data`` holds a finished dataset (a fresh checkout has none: ``data/`` is not committed)."""
+    from .dataset import PhyreDataset
+
+    return (data / "manifest.json").is_file() and PhyreDataset(data).complete
+
+
+def check_digest(data: Path, recorded: str | None) -> None:
+    """Refuses regenerated data that differs from what the fold's generate stage recorded (naming both)."""
+    got = data_digest(data)
+    if recorded is not None and got != recorded:
+        raise RuntimeError(f"{data}: regenerated data has digest {got}, but the fold's generate stage recorded "
+                           f"{recorded}; the later stages were computed from other data, so start this fold anew")
 
 
 def merge(out: str | os.PathLike) -> dict:
