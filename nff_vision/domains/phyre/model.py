@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from ...core.dynamics import LearnedSimulator
-from ...core import force_field
+from ...core import force_field, impulses
 from ...core.force_field import DeepONetField
 from ...core.integrate import IntegratorConfig
 from ...core.registry import register_model
@@ -32,6 +32,8 @@ PROJECT_SLOP_PX = 1.0  # overlap tolerated by the non-penetration projection (th
 N_WALLS = contact.N_WALLS  # bottom, top, left, right
 PAIR_FEATURES = 20  # relative position, contact gap/normal/arm, contact velocity, both orientations
 FRICTION_LAWS = ("free", "coulomb")
+CONTACT_SOLVERS = ("off", "impulse")
+BOUNCE_PX = 10.0  # closing speed (px/s) below which the impulse solver does not bounce
 THIRD_LAWS = ("off", "force", "reduced")
 
 
@@ -88,6 +90,18 @@ class PhyreNFFConfig:
     # zero velocity); 0 = off (every checkpoint before 2026-12-22)
     rest_speed_px: float = 0.0
     rest_time: float = 0.5
+    # hard contact after every integration step (``PhyreForce.impulses``, ``core.impulses``; not in the paper):
+    # "off" (every checkpoint before 2026-12-24); "impulse": wherever a movable object's outline is inside
+    # another object or a wall, the closing velocity at the contact point is removed by an impulse (and the
+    # sliding velocity by a friction impulse up to ``impulse_friction`` times it) and the overlap beyond
+    # ``PROJECT_SLOP_PX`` by a pseudo-impulse, both equal and opposite on the two bodies and acting at the
+    # contact point, so a load pushes and turns its support and an off-centre body tips, as in a rigid-body
+    # engine. The network's forces still act before and during contact (bounce, friction, soft support);
+    # ``impulse_restitution`` > 0 adds a bounce to contacts closing faster than 10 px/s
+    contact_solver: str = "off"
+    impulse_restitution: float = 0.0
+    impulse_friction: float = 0.5
+    impulse_iterations: int = 8
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -101,6 +115,14 @@ class PhyreNFFConfig:
             self.third_law = "force" if self.third_law else "off"
         if self.third_law not in THIRD_LAWS:
             raise ValueError(f"third_law must be one of {THIRD_LAWS}, got {self.third_law!r}")
+        if self.contact_solver not in CONTACT_SOLVERS:
+            raise ValueError(f"contact_solver must be one of {CONTACT_SOLVERS}, got {self.contact_solver!r}")
+        if self.contact_solver != "off" and self.project_contacts:
+            raise ValueError("contact_solver='impulse' replaces project_contacts (a projection that never turns "
+                             "a body); set one of them")
+        if not (0 <= self.impulse_restitution <= 1 and self.impulse_friction >= 0 and self.impulse_iterations >= 1):
+            raise ValueError(f"impulse_restitution must be in [0, 1], impulse_friction >= 0 and impulse_iterations "
+                             f">= 1, got {self.impulse_restitution}, {self.impulse_friction}, {self.impulse_iterations}")
         if not self.accel_max >= 0:
             raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
 
@@ -205,7 +227,7 @@ class PhyreForce(nn.Module):
     @property
     def projects(self) -> bool:
         """Whether ``LearnedSimulator`` applies ``project`` after every integration step."""
-        return self.cfg.project_contacts or self.cfg.rest_speed_px > 0
+        return self.cfg.project_contacts or self.cfg.contact_solver != "off" or self.cfg.rest_speed_px > 0
 
     def project(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], h: torch.Tensor | float = 0.0
                 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -219,6 +241,8 @@ class PhyreForce(nn.Module):
         self._geometry = None
         if self.cfg.project_contacts:
             q, qd = self.separate(q, qd, ctx, g)
+        if self.cfg.contact_solver == "impulse":
+            q, qd = self.impulses(q, qd, ctx, g)
         if self.cfg.rest_speed_px > 0:
             qd = self.rest(qd, ctx, g, h)
         return q, qd
@@ -261,6 +285,39 @@ class PhyreForce(nn.Module):
         dv = q.new_zeros(B * N, 2).index_add_(0, flat, -share * v_in * n) / count
         pad = lambda t: torch.cat([t, t.new_zeros(B * N, 1)], -1).view(B, N, 3)  # noqa: E731 - angle untouched
         return q + pad(dx), qd + pad(dv)
+
+    def impulses(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], g: dict
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Hard contact ``[B, N, 3]`` -> ``[B, N, 3]`` (``contact_solver='impulse'``): the overlapping pairs of
+        the geometry ``g`` become contacts of ``core.impulses`` (a pair of movable objects once, in the direction
+        that sees the deeper overlap: a disc's exact outline rather than a polygon's samples), static objects
+        and walls immovable; velocities get the contact impulses, positions and angles the pseudo-impulses."""
+        B, N = q.shape[:2]
+        geo = g["geo"]
+        b, qi, obj_s, is_wall = g["b"], g["q"], g["obj_s"], g["is_wall"]
+        movable = ctx["movable"] > 0
+        s_movable = ~is_wall & movable[b, obj_s]
+        rev = force_field.reverse_pairs(b, qi, g["s"], N + N_WALLS, s_movable)
+        other = geo["gap"][rev.clamp(min=0)]
+        deeper = (geo["gap"] < other) | ((geo["gap"] == other) & (qi < g["s"]))
+        keep = (geo["gap"] < 0) & ((rev < 0) | deeper)
+        if not bool(keep.any()):
+            return q, qd
+        b, qi, obj_s, s_movable = b[keep], qi[keep], obj_s[keep], s_movable[keep]
+        n, arm, gap = geo["normal"][keep], geo["arm"][keep], geo["gap"][keep]
+        point = g["q_pos"][keep] + arm
+        on = movable.reshape(-1).to(q.dtype)
+        inv_m = on / ctx["area"].reshape(-1)
+        inv_i = on / ctx["inertia"].reshape(-1)
+        c = impulses.Contacts(b * N + qi, torch.where(s_movable, b * N + obj_s, torch.full_like(b, -1)), arm,
+                              point - g["s_pos"][keep], n, inv_m, inv_i)
+        rho = ctx["extent"].reshape(-1)
+        v, w = qd[..., :2].reshape(-1, 2), qd[..., 2].reshape(-1) / rho
+        v, w, _ = impulses.velocity_impulses(c, v, w, self.cfg.impulse_restitution, self.cfg.impulse_friction,
+                                             self.cfg.impulse_iterations, BOUNCE_PX / contact.SCENE)
+        dx, dphi = impulses.position_impulses(c, -gap - PROJECT_SLOP_PX / contact.SCENE)
+        qd = torch.cat([v, (w * rho)[:, None]], -1).view(B, N, 3)
+        return q + torch.cat([dx, (dphi * rho)[:, None]], -1).view(B, N, 3), qd
 
     @torch.no_grad()
     def overlap(self, q: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -1,0 +1,74 @@
+"""Hard contact by impulses in the vision NFF's integrator (``PhyreNFFConfig.contact_solver='impulse'``)."""
+import pytest
+import torch
+
+from nff_vision.domains.phyre.model import PROJECT_SLOP_PX, PhyreNFFConfig
+from nff_vision.domains.phyre.states import SCENE
+
+from .scenes import BAR_Y, BLACK, GRAY, scene
+
+TIMES = torch.linspace(0, 2, 21)
+
+
+def roll(objects, **cfg):
+    model, q0, ctx = scene(objects, project=False, **cfg)
+    with torch.no_grad():
+        q, qd = model.rollout(q0, torch.zeros_like(q0), ctx, TIMES)
+    return model, q, qd, model.prepare(ctx, q0)
+
+
+def test_a_ball_dropped_on_a_static_bar_comes_to_rest_on_top_of_it():
+    model, q, qd, full = roll([("bar", BLACK, 128.0, BAR_Y), (10.0, GRAY, 128.0, BAR_Y + 4 + 10 + 20)],
+                              contact_solver="impulse")
+    assert float(q[0, -1, 1, 1]) * SCENE == pytest.approx(BAR_Y + 4 + 10, abs=PROJECT_SLOP_PX + 1.0)
+    assert abs(float(qd[0, -1, 1, 1])) < 0.05
+    assert float(model.force.overlap(q, full)) * SCENE <= PROJECT_SLOP_PX + 1.5
+
+
+def silent(model):
+    """The model with its network's contact terms switched off (no repulsion, friction or free torque):
+    what remains is gravity and the hard contacts, a rigid-body engine."""
+    with torch.no_grad():
+        model.force.field.out.weight.zero_()
+        model.force.field.out.bias.fill_(0.0)
+        model.force.field.out.bias[0] = -40.0  # softplus(-40): no repulsion
+    return model
+
+
+@pytest.mark.parametrize("side", [40.0, -40.0])
+def test_a_ball_landing_on_one_end_of_a_plank_on_a_pivot_tips_it_that_way_which_a_projection_never_does(side):
+    """A movable bar lies across a fixed ball under its centre; a ball falls on it 40 px right (left) of the
+    centre. A rigid body tips towards the load (its torque about the pivot), the right end down (up); the
+    projection (``project_contacts``), which moves bodies but never turns them, leaves the bar level."""
+    objects = [(20.0, BLACK, 128.0, BAR_Y - 4 - 20), ("bar", GRAY, 128.0, BAR_Y),
+               (10.0, GRAY, 128.0 + side, BAR_Y + 4 + 10 + 10)]
+    angle = {}
+    for name, cfg in {"impulse": {"contact_solver": "impulse"}, "projection": {"project_contacts": True}}.items():
+        model, q0, ctx = scene(objects, project=False, **cfg)
+        with torch.no_grad():
+            q, _ = silent(model).rollout(q0, torch.zeros_like(q0), ctx, TIMES)
+        angle[name] = float(q[0, -1, 1, 2] / model.prepare(ctx, q0)["extent"][0, 1])
+    assert -angle["impulse"] * side / abs(side) > 0.3  # rad after 2 s, towards the load
+    assert angle["projection"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_two_balls_pressed_together_are_pushed_apart_equally_and_oppositely():
+    model, q0, ctx = scene([(20.0, GRAY, 100.0, 150.0), (20.0, GRAY, 100.0 + 40 - 6, 150.0)], project=False,
+                           contact_solver="impulse")
+    full = model.prepare(ctx, q0)
+    qd0 = torch.tensor([[[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]])
+    model.force._geometry = None
+    q, qd = model.force.project(q0, qd0, full)
+    torch.testing.assert_close(qd[0, :, :2].sum(0), torch.zeros(2), atol=1e-5, rtol=0)  # momentum kept (equal areas)
+    assert float(qd[0, 0, 0]) == pytest.approx(0.0, abs=1e-4)  # inelastic: the closing velocity is gone
+    dx = (q - q0)[0, :, 0] * SCENE
+    assert float(dx[0]) < 0 < float(dx[1]) and float(dx[0] + dx[1]) == pytest.approx(0.0, abs=1e-3)
+
+
+def test_the_solver_is_checked_by_name():
+    with pytest.raises(ValueError, match="contact_solver"):
+        PhyreNFFConfig(contact_solver="sequential")
+    with pytest.raises(ValueError, match="replaces project_contacts"):
+        PhyreNFFConfig(contact_solver="impulse", project_contacts=True)
+    with pytest.raises(ValueError, match="impulse_restitution"):
+        PhyreNFFConfig(contact_solver="impulse", impulse_restitution=1.5)
