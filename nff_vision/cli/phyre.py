@@ -160,6 +160,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--task", required=True, help="task id, e.g. 00023:471")
     r.add_argument("--action", required=True, help="x,y,r in [0, 1]")
     r.add_argument("--out", required=True, help=".gif or .png")
+    r.add_argument("--set", nargs="*", default=[], metavar="model.KEY=VALUE",
+                   help="test-time changes to the NFF's model config, e.g. model.contact_solver=impulse")
     add_device_option(r)
     r.set_defaults(func=_rollout)
 
@@ -370,8 +372,10 @@ def _rollout(args: argparse.Namespace) -> None:
     from ..domains.phyre.bridge import PhyreWorker
     from ..domains.phyre.masks import to_rgb
 
+    from ..domains.phyre.devbench import with_overrides
+
     action = viz.parse_action(args.action)
-    model = load_model(args.nff, device_option(args), domain="phyre")
+    model = with_overrides(load_model(args.nff, device_option(args), domain="phyre"), args.set)
     with PhyreWorker() as w:
         true, pred, status = rollout_frames(model, w, args.task, action)
     viz.save_frames(viz.side_by_side(to_rgb(true), to_rgb(pred)), args.out)
