@@ -61,7 +61,7 @@ def frame_terms(model, shard) -> dict[str, np.ndarray]:
     return {"b": pr["b"].numpy(), "q": pr["q"].numpy(), "s": pr["s"].numpy(), "gap": pr["gap"].numpy(),
             "acc": pr["acc"].double().numpy(), "area": ctx["area"][0].double().numpy(),
             "movable": ctx["movable"][0].numpy() > 0, "disc": ctx["radius"][0].numpy() > 0,
-            "rho": ctx["extent"][0].double().numpy(), "gravity": float(model.force.gravity),
+            "rho": ctx["extent"][0].double().numpy(), "gravity": float(model.force.gravity.detach()),
             "qd": st["qd"][0, :T].astype(np.float64), "dt": shard.frame_dt}
 
 
