@@ -370,9 +370,8 @@ def _rollout(args: argparse.Namespace) -> None:
     from ..domains.phyre import viz
     from ..domains.phyre.api import rollout_frames
     from ..domains.phyre.bridge import PhyreWorker
-    from ..domains.phyre.masks import to_rgb
-
     from ..domains.phyre.devbench import with_overrides
+    from ..domains.phyre.masks import to_rgb
 
     action = viz.parse_action(args.action)
     model = with_overrides(load_model(args.nff, device_option(args), domain="phyre"), args.set)
