@@ -79,6 +79,9 @@ def summarize(rows: list[dict]) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="a model (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=model.KEY=VALUE",
+                    help="a test-time change to run NAME's model config (repeatable), e.g. "
+                         "'dense + impulses=model.contact_solver=impulse'")
     ap.add_argument("--tasks-per-template", type=int, default=4, help="solved tasks per template (default 4)")
     ap.add_argument("--bench", default=None, help="the benchmark file (default: the benchmark of record)")
     ap.add_argument("--section", default="phyre-motion-probe", help="the <!-- NAME:begin/end --> block to rewrite")
@@ -96,7 +99,14 @@ def main() -> None:
     from nff_vision.report import machine, named_runs, publish
 
     runs = named_runs(a.run)
-    models = {name: load_model(ckpt, domain="phyre").eval() for name, ckpt in runs}
+    changes = {name: [] for name, _ in runs}
+    for item in a.set:
+        name, _, change = item.partition("=")
+        if name not in changes or not change:
+            raise SystemExit(f"--set {item!r}: expected NAME=model.KEY=VALUE with NAME one of {sorted(changes)}")
+        changes[name].append(change)
+    models = {name: devbench.with_overrides(load_model(ckpt, domain="phyre"), changes[name]).eval()
+              for name, ckpt in runs}
     bench = devbench.load(a.bench or devbench.DEFAULT)
     rows: dict[str, list[dict]] = {name: [] for name, _ in runs}
     with PhyreWorker() as w:
