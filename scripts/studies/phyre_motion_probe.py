@@ -21,15 +21,8 @@ momentum is not passed on. The JSON is kept under out/results/<section>.json.
 """
 from __future__ import annotations
 
-import argparse
-import datetime
-import shlex
-import sys
-from pathlib import Path
-
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
 MOVED_PX = 10.0
 TURNED_DEG = 10.0
 MOVE_S, TURN_S = 5, 2  # frames are 1 s apart
@@ -77,69 +70,31 @@ def summarize(rows: list[dict]) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="a model (repeatable)")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=model.KEY=VALUE",
-                    help="a test-time change to run NAME's model config (repeatable), e.g. "
-                         "'dense + impulses=model.contact_solver=impulse'")
-    ap.add_argument("--tasks-per-template", type=int, default=4, help="solved tasks per template (default 4)")
-    ap.add_argument("--bench", default=None, help="the benchmark file (default: the benchmark of record)")
-    ap.add_argument("--section", default="phyre-motion-probe", help="the <!-- NAME:begin/end --> block to rewrite")
-    ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help='"" = print only')
-    a = ap.parse_args()
-
-    from tqdm import tqdm
-
-    from nff_vision.core.checkpoint import fingerprint, load_model
     from nff_vision.domains.phyre import devbench
-    from nff_vision.domains.phyre.api import action_shard, predict_shard
-    from nff_vision.domains.phyre.bridge import PhyreWorker
-    from nff_vision.domains.phyre.dataset import action_cache
-    from nff_vision.io import write_json
-    from nff_vision.report import machine, named_runs, publish
 
-    runs = named_runs(a.run)
-    changes = {name: [] for name, _ in runs}
-    for item in a.set:
-        name, _, change = item.partition("=")
-        if name not in changes or not change:
-            raise SystemExit(f"--set {item!r}: expected NAME=model.KEY=VALUE with NAME one of {sorted(changes)}")
-        changes[name].append(change)
-    models = {name: devbench.with_overrides(load_model(ckpt, domain="phyre"), changes[name]).eval()
-              for name, ckpt in runs}
-    bench = devbench.load(a.bench or devbench.DEFAULT)
+    a = devbench.probe_parser(__doc__, "phyre-motion-probe").parse_args()
+
+    from nff_vision.domains.phyre.api import predict_shard
+
+    runs, models = devbench.probe_models(a.run, a.set)
     rows: dict[str, list[dict]] = {name: [] for name, _ in runs}
-    with PhyreWorker() as w:
-        todo = bench.first_solutions(action_cache(w), a.tasks_per_template)
-        for task, action in tqdm(todo, desc="probe"):
-            shard = action_shard(w, task, action)
-            real = motion(shard, None)
-            for name, model in models.items():
-                rows[name].append({"task": task, "real": real, "pred": motion(shard, predict_shard(model, shard))})
-    res = {"cases": [t for t, _ in todo], "runs": {}}
-    for name, ckpt in runs:
-        per_template = {}
-        for template in sorted({r["task"].split(":")[0] for r in rows[name]}):
-            per_template[template] = summarize([r for r in rows[name] if r["task"].startswith(template)])
-        res["runs"][name] = {"nff": fingerprint(ckpt), "all": summarize(rows[name]), "per_template": per_template}
-    write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
-    cmd = "python scripts/studies/phyre_motion_probe.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
-    lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}`: the first solving candidate of "
-             f"{len(todo)} benchmark tasks ({a.tasks_per_template} per template), real rollout beside the "
-             f"prediction; movers moved > {MOVED_PX:g} px by {MOVE_S} s in reality (the placed ball excepted), "
-             f"turners turned > {TURNED_DEG:g}° by {TURN_S} s; still moving: moved > {REST_PX:g} px over the last "
-             "real second (every movable object).", "",
-             "| run | template | movers | set in motion | turners | turning the right way | centre error 1 s / 3 s, px "
-             "| still moving at the end, predicted / real (%) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for name, _ in runs:
-        r = res["runs"][name]
-        for template, s in [("all", r["all"]), *r["per_template"].items()]:
-            lines.append(f"| {name} | {template} | {s['movers']} | {s['set_in_motion']:.2f} | {s['turners']} | "
-                         f"{s['right_turn']:.2f} | {s['err1_px']:.0f} / {s['err3_px']:.0f} | "
-                         f"{100 * s['still_moving_pred']:.0f} / {100 * s['still_moving_real']:.0f} |")
-    publish(a.results, a.section, lines)
-
+    cases = []
+    for task, shard in devbench.probe_cases(a.bench, a.tasks_per_template, "probe"):
+        cases.append(task)
+        real = motion(shard, None)
+        for name, model in models.items():
+            rows[name].append({"task": task, "real": real, "pred": motion(shard, predict_shard(model, shard))})
+    intro = (f"the first solving candidate of {len(cases)} benchmark tasks ({a.tasks_per_template} per template), "
+             f"real rollout beside the prediction; movers moved > {MOVED_PX:g} px by {MOVE_S} s in reality (the "
+             f"placed ball excepted), turners turned > {TURNED_DEG:g}° by {TURN_S} s; still moving: moved > "
+             f"{REST_PX:g} px over the last real second (every movable object).")
+    columns = ["movers", "set in motion", "turners", "turning the right way", "centre error 1 s / 3 s, px",
+               "still moving at the end, predicted / real (%)"]
+    devbench.probe_publish(
+        "scripts/studies/phyre_motion_probe.py", a.section, a.results, runs, rows, summarize, intro, columns,
+        lambda s: [f"{s['movers']}", f"{s['set_in_motion']:.2f}", f"{s['turners']}", f"{s['right_turn']:.2f}",
+                   f"{s['err1_px']:.0f} / {s['err3_px']:.0f}",
+                   f"{100 * s['still_moving_pred']:.0f} / {100 * s['still_moving_real']:.0f}"])
 
 if __name__ == "__main__":
     main()

@@ -24,15 +24,8 @@ The JSON is kept under out/results/<section>.json.
 """
 from __future__ import annotations
 
-import argparse
-import datetime
-import shlex
-import sys
-from pathlib import Path
-
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
 STRIDE = 6  # simulator steps between recorded frames: 0.1 s
 SECONDS = 5.0
 TOUCH_PX = 2.0
@@ -123,61 +116,33 @@ def summarize(rows: list[dict]) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="a model (repeatable)")
-    ap.add_argument("--tasks-per-template", type=int, default=4, help="solved tasks per template (default 4)")
-    ap.add_argument("--bench", default=None, help="the benchmark file (default: the benchmark of record)")
-    ap.add_argument("--section", default="phyre-pair-forces", help="the <!-- NAME:begin/end --> block to rewrite")
-    ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help='"" = print only')
-    a = ap.parse_args()
-
-    from tqdm import tqdm
-
-    from nff_vision.core.checkpoint import fingerprint, load_model
     from nff_vision.domains.phyre import devbench
-    from nff_vision.domains.phyre.api import action_shard
-    from nff_vision.domains.phyre.bridge import PhyreWorker
-    from nff_vision.domains.phyre.dataset import action_cache, template_of
-    from nff_vision.io import write_json
-    from nff_vision.report import machine, named_runs, publish
 
-    runs = named_runs(a.run)
-    models = {name: load_model(ckpt, domain="phyre").eval() for name, ckpt in runs}
-    bench = devbench.load(a.bench or devbench.DEFAULT)
+    a = devbench.probe_parser(__doc__, "phyre-pair-forces").parse_args()
+
+
+    runs, models = devbench.probe_models(a.run, a.set)
     rows: dict[str, list[dict]] = {name: [] for name, _ in runs}
-    with PhyreWorker() as w:
-        todo = bench.first_solutions(action_cache(w), a.tasks_per_template)
-        for task, action in tqdm(todo, desc="pair forces"):
-            shard = action_shard(w, task, action, stride=STRIDE)
-            for name, model in models.items():
-                rows[name].append({"task": task, **measure(frame_terms(model, shard))})
-    res = {"cases": [t for t, _ in todo], "runs": {}}
-    for name, ckpt in runs:
-        templates = sorted({template_of(r["task"]) for r in rows[name]})
-        strip = lambda rs: [{k: v for k, v in r.items() if k != "task"} for r in rs]  # noqa: E731
-        res["runs"][name] = {"nff": fingerprint(ckpt), "all": summarize(strip(rows[name])),
-                             "per_template": {tp: summarize(strip([r for r in rows[name] if template_of(r["task"]) == tp]))
-                                              for tp in templates}}
-    write_json(ROOT / "out" / "results" / f"{a.section}.json", res)
-    cmd = "python scripts/studies/phyre_pair_forces.py " + " ".join(shlex.quote(x) for x in sys.argv[1:])
-    lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}`: the first solving candidate of "
-             f"{len(todo)} benchmark tasks ({a.tasks_per_template} per template), the model's contact terms at "
-             f"the real states every {STRIDE / 60:g} s over the first {SECONDS:g} s. Pairs: movable objects "
-             f"within {TOUCH_PX:g} px, each frame; turning: non-ball movable bodies at frames where the real "
-             f"angular acceleration exceeds {ALPHA_MIN:g} rad/s²; resting: movable objects slower than "
-             f"{REST_PX_S:g} px/s at a frame and both neighbours, touching something.", "",
-             "| run | template | pairs | third-law imbalance, median | one-sided (> 0.5) | lighter pushed less "
-             "| turning | angular acceleration: right sign / predicted ÷ real, median | resting "
-             "| predicted acceleration at rest, px/s², median |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for name, _ in runs:
-        r = res["runs"][name]
-        for template, s in [("all", r["all"]), *r["per_template"].items()]:
-            lines.append(f"| {name} | {template} | {s['pairs']} | {s['imbalance']:.2f} | {s['one_sided']:.2f} | "
-                         f"{s['light_less']:.2f} | {s['turning']} | {s['right_sign']:.2f} / {s['alpha_ratio']:.2f} | "
-                         f"{s['resting']} | {s['rest_acc_px']:.1f} |")
-    publish(a.results, a.section, lines)
-
+    cases = []
+    for task, shard in devbench.probe_cases(a.bench, a.tasks_per_template, "pair forces", stride=STRIDE):
+        cases.append(task)
+        for name, model in models.items():
+            rows[name].append({"task": task, **measure(frame_terms(model, shard))})
+    strip = lambda rs: [{k: v for k, v in r.items() if k != "task"} for r in rs]  # noqa: E731
+    intro = (f"the first solving candidate of {len(cases)} benchmark tasks ({a.tasks_per_template} per template), "
+             f"the model's contact terms at the real states every {STRIDE / 60:g} s over the first {SECONDS:g} s. "
+             f"Pairs: movable objects within {TOUCH_PX:g} px, each frame; turning: non-ball movable bodies at "
+             f"frames where the real angular acceleration exceeds {ALPHA_MIN:g} rad/s²; resting: movable objects "
+             f"slower than {REST_PX_S:g} px/s at a frame and both neighbours, touching something.")
+    columns = ["pairs", "third-law imbalance, median", "one-sided (> 0.5)", "lighter pushed less", "turning",
+               "angular acceleration: right sign / predicted ÷ real, median", "resting",
+               "predicted acceleration at rest, px/s², median"]
+    devbench.probe_publish(
+        "scripts/studies/phyre_pair_forces.py", a.section, a.results, runs, rows, lambda rs: summarize(strip(rs)),
+        intro, columns, lambda s: [f"{s['pairs']}", f"{s['imbalance']:.2f}", f"{s['one_sided']:.2f}",
+                                   f"{s['light_less']:.2f}", f"{s['turning']}",
+                                   f"{s['right_sign']:.2f} / {s['alpha_ratio']:.2f}", f"{s['resting']}",
+                                   f"{s['rest_acc_px']:.1f}"])
 
 if __name__ == "__main__":
     main()

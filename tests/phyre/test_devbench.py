@@ -147,3 +147,13 @@ def test_test_time_overrides_go_through_the_strict_config_path():
         devbench.with_overrides(nff, ["model.project_contact=true"])
     with pytest.raises(ValueError, match="only the NFF's model config"):
         devbench.with_overrides(nff, ["train.epochs=3"])
+
+
+def test_a_probe_applies_test_time_changes_to_the_run_they_name_only():
+    ckpt = str(MODELS / "phyre" / "nff.pt")
+    runs, models = devbench.probe_models([f"plain={ckpt}", f"hard={ckpt}"], ["hard=model.contact_solver=impulse"])
+    assert [name for name, _ in runs] == ["plain", "hard"]
+    assert models["plain"].force.cfg.contact_solver == "off" and models["hard"].force.cfg.contact_solver == "impulse"
+    assert not models["hard"].training
+    with pytest.raises(SystemExit, match="NAME one of \\['hard', 'plain'\\]"):
+        devbench.probe_models([f"plain={ckpt}", f"hard={ckpt}"], ["soft=model.contact_solver=impulse"])

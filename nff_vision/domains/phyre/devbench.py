@@ -401,3 +401,88 @@ def format_report(res: dict) -> str:
             lines.append(f"| {d} | {t} | {row['auccess']:.1f} | {row['roc_auc']:.3f} | "
                          f"{row['reached_if_solved']:.2f} / {row['reached_if_failed']:.2f} |")
     return "\n".join(lines)
+
+
+def probe_parser(doc: str, section: str):
+    """The command line shared by the studies that probe models on the first solving candidates of benchmark
+    tasks (``scripts/studies/phyre_*_probe.py``, ``phyre_pair_forces.py``): ``--run NAME=CKPT`` (repeatable),
+    ``--set NAME=model.KEY=VALUE`` (test-time changes of one run), ``--tasks-per-template``, ``--bench``,
+    ``--section`` (default ``section``) and ``--results``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", action="append", required=True, metavar="NAME=CKPT", help="a model (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=model.KEY=VALUE",
+                    help="a test-time change to run NAME's model config (repeatable), e.g. "
+                         "'dense + impulses=model.contact_solver=impulse'")
+    ap.add_argument("--tasks-per-template", type=int, default=4, help="solved tasks per template (default 4)")
+    ap.add_argument("--bench", default=None, help="the benchmark file (default: the benchmark of record)")
+    ap.add_argument("--section", default=section, help="the <!-- NAME:begin/end --> block to rewrite")
+    ap.add_argument("--results", default=str(REPO_DATA.parents[1] / "docs" / "RESULTS.md"), help='"" = print only')
+    return ap
+
+
+def probe_models(run_specs: list[str], set_specs: list[str]) -> tuple[list[tuple[str, str]], dict]:
+    """``probe_parser``'s ``--run`` and ``--set`` as ``[(name, ckpt), ...]`` and ``{name: model}`` (each loaded in
+    eval mode with its run's test-time changes); a ``--set`` naming no run fails with the names."""
+    from ...core.checkpoint import load_model
+    from ...report import named_runs
+
+    runs = named_runs(run_specs)
+    changes: dict[str, list[str]] = {name: [] for name, _ in runs}
+    for item in set_specs:
+        name, _, change = item.partition("=")
+        if name not in changes or not change:
+            raise SystemExit(f"--set {item!r}: expected NAME=model.KEY=VALUE with NAME one of {sorted(changes)}")
+        changes[name].append(change)
+    return runs, {name: with_overrides(load_model(ckpt, domain="phyre"), changes[name]).eval() for name, ckpt in runs}
+
+
+def probe_cases(bench_path: str | Path | None, tasks_per_template: int, desc: str, **shard_options):
+    """Yields ``(task, shard)`` for the first solving candidate of the first ``tasks_per_template`` tasks of each
+    template of a benchmark (default: the benchmark of record), ``shard`` being the real simulator's rollout
+    of it (``api.action_shard(..., **shard_options)``), with a progress bar named ``desc``."""
+    from tqdm import tqdm
+
+    from .api import action_shard
+    from .bridge import PhyreWorker
+    from .dataset import action_cache
+
+    bench = load(bench_path or DEFAULT)
+    with PhyreWorker() as w:
+        for task, action in tqdm(bench.first_solutions(action_cache(w), tasks_per_template), desc=desc):
+            yield task, action_shard(w, task, action, **shard_options)
+
+
+def probe_publish(script: str, section: str, results: str, runs: list[tuple[str, str]], rows: dict[str, list],
+                  summarize, intro: str, columns: list[str], cells) -> dict:
+    """Summarizes a probe's ``rows`` (``{run: [{"task": ..., ...}, ...]}``) per run, over every case and per
+    template, with ``summarize(rows) -> dict``; keeps the JSON under out/results/<section>.json; and rewrites
+    block ``section`` of ``results`` ("": print only) with a table of ``columns`` after ``run`` and
+    ``template``, one row per run and template from ``cells(summary) -> [str]``, under a line naming the
+    command (``script`` with this process's arguments) and ``intro``. Returns the JSON's content."""
+    import datetime
+    import shlex
+    import sys
+
+    from ...core.checkpoint import fingerprint
+    from ...io import write_json
+    from ...report import machine, publish
+
+    res = {"cases": [r["task"] for r in rows[runs[0][0]]], "runs": {}}
+    for name, ckpt in runs:
+        templates = sorted({template_of(r["task"]) for r in rows[name]})
+        res["runs"][name] = {"nff": fingerprint(ckpt), "all": summarize(rows[name]),
+                             "per_template": {t: summarize([r for r in rows[name] if template_of(r["task"]) == t])
+                                              for t in templates}}
+    write_json(REPO_DATA.parents[1] / "out" / "results" / f"{section}.json", res)
+    cmd = f"python {script} " + " ".join(shlex.quote(x) for x in sys.argv[1:])
+    lines = [f"Produced {datetime.date.today()} on {machine()} by `{cmd}`: {intro}", "",
+             "| " + " | ".join(["run", "template", *columns]) + " |", "|" + " --- |" * (len(columns) + 2)]
+    for name, _ in runs:
+        r = res["runs"][name]
+        for template, summary in [("all", r["all"]), *r["per_template"].items()]:
+            lines.append("| " + " | ".join([name, template, *cells(summary)]) + " |")
+    publish(results, section, lines)
+    return res
+
