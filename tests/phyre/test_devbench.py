@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import torch
 import pytest
 
 from nff_vision.core.checkpoint import load_model
@@ -147,6 +148,20 @@ def test_test_time_overrides_go_through_the_strict_config_path():
         devbench.with_overrides(nff, ["model.project_contact=true"])
     with pytest.raises(ValueError, match="only the NFF's model config"):
         devbench.with_overrides(nff, ["train.epochs=3"])
+    with pytest.raises(ValueError, match="learn_impulse"):
+        devbench.with_overrides(nff, ["model.project_contacts=false", "model.contact_solver=impulse",
+                                      "model.learn_impulse=true"])
+    assert nff.force.cfg.project_contacts  # a refused change leaves the model as it was
+
+
+def test_a_test_time_contact_constant_replaces_the_learned_one_it_names_only():
+    from nff_vision.core.registry import create_model
+
+    nff = create_model("phyre_nff", {"contact_solver": "impulse", "learn_impulse": True})
+    with torch.no_grad():
+        nff.force.impulse_constants.copy_(torch.tensor([0.05, 0.42]))  # as if learned
+    devbench.with_overrides(nff, ["model.impulse_restitution=0.2"])
+    assert [round(float(c), 6) for c in nff.force.contact_constants()] == [0.2, 0.42]
 
 
 def test_a_probe_applies_test_time_changes_to_the_run_they_name_only():

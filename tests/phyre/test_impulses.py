@@ -72,3 +72,46 @@ def test_the_solver_is_checked_by_name():
         PhyreNFFConfig(contact_solver="impulse", project_contacts=True)
     with pytest.raises(ValueError, match="impulse_restitution"):
         PhyreNFFConfig(contact_solver="impulse", impulse_restitution=1.5)
+    with pytest.raises(ValueError, match="learn_impulse"):
+        PhyreNFFConfig(learn_impulse=True)
+
+
+def heights(objects, qd0, **cfg):
+    """``[T]`` and ``[T]`` the last object's height and horizontal position (px) under the silent network
+    (gravity and the solver alone), and the model."""
+    model, q0, ctx = scene(objects, project=False, contact_solver="impulse", **cfg)
+    q, _ = silent(model).rollout(q0, torch.as_tensor(qd0, dtype=q0.dtype).expand_as(q0), ctx, TIMES)
+    return q[0, :, -1, 1] * SCENE, q[0, :, -1, 0] * SCENE, model
+
+
+@pytest.mark.parametrize("quantity, truth, start", [("restitution", 0.5, 0.1), ("friction", 0.2, 0.6)])
+def test_learned_contact_constants_get_gradients_that_point_to_the_ones_that_made_the_motion(quantity, truth, start):
+    """A ball dropped 40 px onto a static bar bounces by the restitution; a bar sliding at 30 px/s on another
+    stops by the friction. With the constants learned (``learn_impulse``), one gradient of the rollout's
+    squared error against the motion made with the true constant moves the learned one towards it."""
+    if quantity == "restitution":
+        objects, qd0, index = [("bar", BLACK, 128.0, BAR_Y), (10.0, GRAY, 128.0, BAR_Y + 4 + 10 + 40)], 0.0, 0
+    else:
+        objects, index = [("bar", BLACK, 128.0, BAR_Y), ("bar", GRAY, 128.0, BAR_Y + 8)], 1
+        qd0 = [[[0.0, 0.0, 0.0], [30.0 / SCENE, 0.0, 0.0]]]
+    const = {"restitution": "impulse_restitution", "friction": "impulse_friction"}[quantity]
+    with torch.no_grad():
+        target = heights(objects, qd0, **{const: truth})[index]
+    y, x, model = heights(objects, qd0, learn_impulse=True, **{const: start})
+    e, mu = model.force.contact_constants()
+    assert float({"restitution": e, "friction": mu}[quantity].detach()) == pytest.approx(start)
+    loss = (((y, x)[index] - target) ** 2).mean()
+    assert float(loss.detach()) > 1.0  # the two constants make visibly different motions (px²)
+    loss.backward()
+    grad = model.force.impulse_constants.grad[{"restitution": 0, "friction": 1}[quantity]]
+    assert float(grad) * (start - truth) > 0  # descent moves the constant towards the truth
+
+
+def test_a_bar_sliding_on_another_stops_after_coulombs_distance():
+    """Sliding at 30 px/s on a static bar with friction 0.6, a bar stops after v² / (2 mu g) ≈ 12.5 px."""
+    objects = [("bar", BLACK, 128.0, BAR_Y), ("bar", GRAY, 128.0, BAR_Y + 8)]
+    with torch.no_grad():
+        _, x, model = heights(objects, [[[0.0, 0.0, 0.0], [30.0 / SCENE, 0.0, 0.0]]], impulse_friction=0.6)
+    g = -float(model.force.gravity) * SCENE
+    assert float(x[-1] - x[0]) == pytest.approx(30.0 ** 2 / (2 * 0.6 * g), abs=3.0)
+    assert float(x[-1] - x[-5]) == pytest.approx(0.0, abs=0.1)  # at rest over the last 0.4 s

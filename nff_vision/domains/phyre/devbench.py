@@ -315,7 +315,8 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
 def with_overrides(nff, overrides: list[str]):
     """``nff`` with ``model.KEY=VALUE`` changes to its model config (the strict override path: an unknown key
     or a wrong type fails by name), e.g. ``model.project_contacts=true``. ``model.gravity`` (in the config the
-    learned gravity's initial value) replaces the learned gravity."""
+    learned gravity's initial value) replaces the learned gravity, and so do ``model.impulse_restitution`` and
+    ``model.impulse_friction`` the learned contact constants of a model trained with ``learn_impulse``."""
     import torch
 
     from ...config import apply_overrides
@@ -324,10 +325,19 @@ def with_overrides(nff, overrides: list[str]):
     if bad:
         raise ValueError(f"--set {bad}: only the NFF's model config can change at test time (model.KEY=VALUE)")
     keys = [o[len("model."):] for o in overrides]
-    nff.force.cfg = apply_overrides(nff.force.cfg, keys, where="model")
-    if any(k.split("=")[0] == "gravity" for k in keys):
-        with torch.no_grad():
-            nff.force.gravity.fill_(nff.force.cfg.gravity)
+    trained = nff.force.cfg
+    cfg = apply_overrides(trained, keys, where="model")
+    if cfg.learn_impulse != trained.learn_impulse:
+        raise ValueError(f"--set model.learn_impulse={cfg.learn_impulse}: whether the contact constants are learned "
+                         f"is how the checkpoint was trained ({trained.learn_impulse}); it cannot change at test time")
+    nff.force.cfg = cfg
+    names = {k.split("=")[0] for k in keys}
+    with torch.no_grad():
+        if "gravity" in names:
+            nff.force.gravity.fill_(cfg.gravity)
+        for i, name in enumerate(("impulse_restitution", "impulse_friction")):
+            if cfg.learn_impulse and name in names:
+                nff.force.impulse_constants[i] = getattr(cfg, name)
     return nff
 
 

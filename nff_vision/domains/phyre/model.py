@@ -102,6 +102,10 @@ class PhyreNFFConfig:
     impulse_restitution: float = 0.0
     impulse_friction: float = 0.5
     impulse_iterations: int = 8
+    # True: the solver's restitution and friction are learned parameters starting at ``impulse_restitution``
+    # and ``impulse_friction`` (clamped to [0, 1] and >= 0; gradients reach them through the impulses); False:
+    # fixed at those values (every checkpoint before 2026-12-25)
+    learn_impulse: bool = False
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -125,6 +129,9 @@ class PhyreNFFConfig:
                              f">= 1, got {self.impulse_restitution}, {self.impulse_friction}, {self.impulse_iterations}")
         if not self.accel_max >= 0:
             raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
+        if self.learn_impulse and self.contact_solver == "off":
+            raise ValueError("learn_impulse=True learns the contact solver's restitution and friction; it needs "
+                             "contact_solver='impulse'")
 
 
 def saturate(x: torch.Tensor, limit: float) -> torch.Tensor:
@@ -185,6 +192,8 @@ class PhyreForce(nn.Module):
         with torch.no_grad():  # contacts start soft: softplus(-3) * force_scale ≈ 0.1 scene units / s²
             self.field.out.bias[0] = -3.0
         self.gravity = nn.Parameter(torch.tensor(float(cfg.gravity)), requires_grad=cfg.learn_gravity)
+        if cfg.learn_impulse:  # (restitution, friction) of the contact solver, learned
+            self.impulse_constants = nn.Parameter(torch.tensor([cfg.impulse_restitution, cfg.impulse_friction]))
         self.bank: MaskBank | None = None
         self._geometry: tuple | None = None  # (q, ctx, pair geometry) of the last force evaluation, for project
 
@@ -313,11 +322,20 @@ class PhyreForce(nn.Module):
                               point - g["s_pos"][keep], n, inv_m, inv_i)
         rho = ctx["extent"].reshape(-1)
         v, w = qd[..., :2].reshape(-1, 2), qd[..., 2].reshape(-1) / rho
-        v, w, _ = impulses.velocity_impulses(c, v, w, self.cfg.impulse_restitution, self.cfg.impulse_friction,
-                                             self.cfg.impulse_iterations, BOUNCE_PX / contact.SCENE)
+        restitution, friction = self.contact_constants()
+        v, w, _ = impulses.velocity_impulses(c, v, w, restitution, friction, self.cfg.impulse_iterations,
+                                             BOUNCE_PX / contact.SCENE)
         dx, dphi = impulses.position_impulses(c, -gap - PROJECT_SLOP_PX / contact.SCENE)
         qd = torch.cat([v, (w * rho)[:, None]], -1).view(B, N, 3)
         return q + torch.cat([dx, (dphi * rho)[:, None]], -1).view(B, N, 3), qd
+
+    def contact_constants(self) -> tuple[torch.Tensor | float, torch.Tensor | float]:
+        """The contact solver's restitution and Coulomb friction coefficient: learned (``learn_impulse``,
+        clamped to ``[0, 1]`` and ``>= 0``) or the config's."""
+        if not self.cfg.learn_impulse:
+            return self.cfg.impulse_restitution, self.cfg.impulse_friction
+        e, mu = self.impulse_constants.unbind()
+        return e.clamp(0.0, 1.0), mu.clamp(min=0.0)
 
     @torch.no_grad()
     def overlap(self, q: torch.Tensor, ctx: dict[str, torch.Tensor]) -> torch.Tensor:
