@@ -37,6 +37,9 @@ def main() -> None:
                          "pair a run's classifier order with its analytic one (the same DIR under two names)")
     ap.add_argument("--roc-auc", action="store_true",
                     help="also each run's ROC AUC of its score over every candidate of every task, pooled")
+    ap.add_argument("--ties", action="store_true",
+                    help="also, per run and template, how many candidates tie at a task's best score and how many "
+                         "of them really solve")
     ap.add_argument("--section", required=True, help="the <!-- NAME:begin/end --> block of --results to rewrite")
     ap.add_argument("--log", action="append", default=[], metavar="NAME=TIME_LOG",
                     help="a run's `/usr/bin/time -v` log, for its wall time and peak memory (repeatable)")
@@ -87,6 +90,8 @@ def main() -> None:
                   "the tasks with both outcomes |", "| --- | --- | --- | --- |",
                   *[f"| {n} | {r['scorer']} | {r['roc_auc']:.3f} | {r['roc_auc_task_mean']:.3f} ({r['roc_auc_tasks']} tasks) |"
                     for n, r in res["runs"].items()]]
+    if a.ties:
+        lines += ["", devbench.ties_table(res)]
     pairs = [tuple(p.split(":", 1)) for p in a.pair]
     if pairs:
         lines += ["", devbench.paired_table(res, pairs)]

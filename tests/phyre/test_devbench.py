@@ -78,6 +78,11 @@ def test_report_per_template_and_paired_differences_by_hand(built):
     runs = devbench.read_run(bench, root / "run")
     oracle = [{**p, "score_analytic": bench.task(s)[1].astype(float)} for s, p in enumerate(runs)]  # real status
     assert devbench.report(bench, oracle)["roc_auc"] == 1.0  # pooled over every candidate of every task
+    for s, (task, row) in enumerate(zip(bench.tasks, devbench.report(bench, oracle)["templates"].values())):
+        solving = int((bench.task(s)[1] > 0).sum())  # one task per template: the real solutions tie at the top
+        assert (row["top_tied_median"], row["solving_among_top"]) == ((solving, 1.0) if solving else
+                                                                      (len(bench.task(s)[1]), 0.0))
+    assert "| shipped | 00010 |" in devbench.ties_table(res)
     worst = [{**p, "score_analytic": -bench.task(s)[1].astype(float)} for s, p in enumerate(runs)]
     assert devbench.report(bench, worst)["roc_auc"] == 0.0
     assert 0.0 < a["roc_auc"] < 1.0

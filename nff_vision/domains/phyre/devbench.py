@@ -282,8 +282,9 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
     firsts, task_auc = [], []
     for s, (task, p) in enumerate(zip(bench.tasks, runs)):
         status = bench.task(s)[1]
-        t = templates.setdefault(template_of(task), {"score": [], "y": [], "reached": [], "auccess": []})
+        t = templates.setdefault(template_of(task), {"score": [], "y": [], "reached": [], "auccess": [], "top": []})
         t["score"].append(np.where(np.isfinite(p[f"score_{scorer}"]), p[f"score_{scorer}"], -1e9))
+        t["top"].append(t["score"][-1] == t["score"][-1].max())
         if (status > 0).any() and (status <= 0).any():
             task_auc.append(roc_auc(t["score"][-1], (status > 0).astype(int)))
         t["y"].append(status > 0)
@@ -292,8 +293,10 @@ def report(bench: Bench, runs: list[dict], scorer: str = "analytic", spread: flo
         firsts.append(first_solving(status, orders[s]))
     rows = {}
     for name, t in templates.items():
-        y, r = np.concatenate(t["y"]), np.concatenate(t["reached"])
+        y, r, top = np.concatenate(t["y"]), np.concatenate(t["reached"]), np.concatenate(t["top"])
         rows[name] = {"auccess": float(np.mean(t["auccess"])),
+                      "top_tied_median": float(np.median([k.sum() for k in t["top"]])),
+                      "solving_among_top": float(y[top].mean()), "solving": float(y.mean()),
                       "roc_auc": roc_auc(np.concatenate(t["score"]), y.astype(int)),
                       "reached_if_solved": float(r[y].mean()) if y.any() else float("nan"),
                       "reached_if_failed": float(r[~y].mean()) if (~y).any() else float("nan")}
@@ -373,6 +376,19 @@ def compare(bench: Bench, named: list[tuple[str, str | list]], scorer: str | dic
             first = res["runs"][named[0][0]]["per_task_auccess"]
             res["runs"][name]["paired_vs_first"] = paired(res["runs"][name]["per_task_auccess"], first)
     return res
+
+
+def ties_table(res: dict) -> str:
+    """Markdown rows, per run and template, of how the planned order starts: the median number of a task's
+    candidates that tie at its best score (the spread and the candidates' order decide among them), the
+    share of those that really solve, and the share of all candidates that do."""
+    lines = ["| run | template | candidates tied at the best score, median per task | really solving among them "
+             "(%) | really solving among all (%) |", "| --- | --- | --- | --- | --- |"]
+    for d, r in res["runs"].items():
+        for t, row in r["templates"].items():
+            lines.append(f"| {d} | {t} | {row['top_tied_median']:.0f} | {100 * row['solving_among_top']:.1f} | "
+                         f"{100 * row['solving']:.1f} |")
+    return "\n".join(lines)
 
 
 def paired_table(res: dict, pairs: list[tuple[str, str]]) -> str:
