@@ -138,19 +138,28 @@ def curve_table(res: dict, ckpts: list[tuple[str, str]], steps_per_epoch: int) -
 
 def training_table(ckpts: list[tuple[str, str]], gravity: bool = False) -> list[str]:
     """Each checkpoint's training record: validation loss after every epoch and the epoch it was kept from;
-    with ``gravity``, the kept weights' gravity (scene units / s²; phyre's is -0.234)."""
+    with ``gravity``, the kept weights' gravity (scene units / s²; phyre's is -0.234), and where any model
+    learned its contact solver's constants (``learn_impulse``), each model's restitution and friction."""
     from nff_vision.core.checkpoint import load_model, read_checkpoint
 
+    models = {name: load_model(ckpt) for name, ckpt in dict(ckpts).items()}
+    learned = gravity and any(m.force.cfg.learn_impulse for m in models.values())
     rows = []
     for name, ckpt in dict(ckpts).items():
         val = read_checkpoint(ckpt).get("history", {}).get("val_loss", [])
         if val:
             best = min(val, key=lambda ev: ev[1])
-            g = f" {float(load_model(ckpt).force.gravity.detach()):.3f} |" if gravity else ""
+            force = models[name].force
+            g = f" {float(force.gravity.detach()):.3f} |" if gravity else ""
+            if learned:
+                solver = force.cfg.contact_solver != "off"
+                g += " {:.3f} / {:.3f} |".format(*map(float, force.contact_constants())) if solver else " — |"
             rows.append(f"| {name} | {best[0]} | " + " ".join(f"{v:.2g}" for _, v in val) + f" |{g}")
     if not rows:
         return []
     head, rule = (" gravity |", " --- |") if gravity else ("", "")
+    if learned:
+        head, rule = head + " solver restitution / friction (learned or fixed; phyre's 0.2 / 0.5) |", rule + " --- |"
     return ["Validation loss after each epoch, as the checkpoints record it (the kept weights are the lowest's):", "",
             f"| run | kept epoch | validation loss, epoch 1, 2, ... |{head}", f"| --- | --- | --- |{rule}", *rows]
 
