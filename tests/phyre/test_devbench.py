@@ -2,8 +2,8 @@
 import json
 
 import numpy as np
-import torch
 import pytest
+import torch
 
 from nff_vision.core.checkpoint import load_model
 from nff_vision.domains.phyre import devbench, plan
