@@ -140,6 +140,8 @@ def training_table(ckpts: list[tuple[str, str]], gravity: bool = False) -> list[
     """Each checkpoint's training record: validation loss after every epoch and the epoch it was kept from;
     with ``gravity``, the kept weights' gravity (scene units / s²; phyre's is -0.234), and where any model
     learned its contact solver's constants (``learn_impulse``), each model's restitution and friction."""
+    import torch
+
     from nff_vision.core.checkpoint import load_model, read_checkpoint
 
     models = {name: load_model(ckpt) for name, ckpt in dict(ckpts).items()}
@@ -153,7 +155,8 @@ def training_table(ckpts: list[tuple[str, str]], gravity: bool = False) -> list[
             g = f" {float(force.gravity.detach()):.3f} |" if gravity else ""
             if learned:
                 solver = force.cfg.contact_solver != "off"
-                g += " {:.3f} / {:.3f} |".format(*map(float, force.contact_constants())) if solver else " — |"
+                constants = [float(torch.as_tensor(c).detach()) for c in force.contact_constants()]
+                g += " {:.3f} / {:.3f} |".format(*constants) if solver else " — |"
             rows.append(f"| {name} | {best[0]} | " + " ".join(f"{v:.2g}" for _, v in val) + f" |{g}")
     if not rows:
         return []
