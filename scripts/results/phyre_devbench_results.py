@@ -144,15 +144,17 @@ def training_table(ckpts: list[tuple[str, str]], gravity: bool = False) -> list[
 
     from nff_vision.core.checkpoint import load_model, read_checkpoint
 
-    models = {name: load_model(ckpt) for name, ckpt in dict(ckpts).items()}
-    learned = gravity and any(m.force.cfg.learn_impulse for m in models.values())
+    models = {name: load_model(ckpt) for name, ckpt in dict(ckpts).items()} if gravity else {}
+    learned = any(m.force.cfg.learn_impulse for m in models.values())
     rows = []
     for name, ckpt in dict(ckpts).items():
         val = read_checkpoint(ckpt).get("history", {}).get("val_loss", [])
         if val:
             best = min(val, key=lambda ev: ev[1])
-            force = models[name].force
-            g = f" {float(force.gravity.detach()):.3f} |" if gravity else ""
+            g = ""
+            if gravity:
+                force = models[name].force
+                g = f" {float(force.gravity.detach()):.3f} |"
             if learned:
                 solver = force.cfg.contact_solver != "off"
                 constants = [float(torch.as_tensor(c).detach()) for c in force.contact_constants()]

@@ -320,8 +320,6 @@ def with_overrides(nff, overrides: list[str]):
     or a wrong type fails by name), e.g. ``model.project_contacts=true``. ``model.gravity`` (in the config the
     learned gravity's initial value) replaces the learned gravity, and so do ``model.impulse_restitution`` and
     ``model.impulse_friction`` the learned contact constants of a model trained with ``learn_impulse``."""
-    import torch
-
     from ...config import apply_overrides
 
     bad = [o for o in overrides if not o.startswith("model.")]
@@ -334,13 +332,7 @@ def with_overrides(nff, overrides: list[str]):
         raise ValueError(f"--set model.learn_impulse={cfg.learn_impulse}: whether the contact constants are learned "
                          f"is how the checkpoint was trained ({trained.learn_impulse}); it cannot change at test time")
     nff.force.cfg = cfg
-    names = {k.split("=")[0] for k in keys}
-    with torch.no_grad():
-        if "gravity" in names:
-            nff.force.gravity.fill_(cfg.gravity)
-        for i, name in enumerate(("impulse_restitution", "impulse_friction")):
-            if cfg.learn_impulse and name in names:
-                nff.force.impulse_constants[i] = getattr(cfg, name)
+    nff.force.reseed({k.split("=")[0] for k in keys})
     return nff
 
 

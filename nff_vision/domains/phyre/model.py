@@ -329,6 +329,17 @@ class PhyreForce(nn.Module):
         qd = torch.cat([v, (w * rho)[:, None]], -1).view(B, N, 3)
         return q + torch.cat([dx, (dphi * rho)[:, None]], -1).view(B, N, 3), qd
 
+    def reseed(self, fields: set[str]) -> None:
+        """Sets the learned parameters that the config fields ``fields`` start (``gravity``; under
+        ``learn_impulse``, ``impulse_restitution`` and ``impulse_friction``) to the config's values, so that a
+        test-time change of such a field takes effect; other fields are left alone."""
+        with torch.no_grad():
+            if "gravity" in fields:
+                self.gravity.fill_(self.cfg.gravity)
+            for i, name in enumerate(("impulse_restitution", "impulse_friction")):
+                if self.cfg.learn_impulse and name in fields:
+                    self.impulse_constants[i] = getattr(self.cfg, name)
+
     def contact_constants(self) -> tuple[torch.Tensor | float, torch.Tensor | float]:
         """The contact solver's restitution and Coulomb friction coefficient: learned (``learn_impulse``,
         clamped to ``[0, 1]`` and ``>= 0``) or the config's."""
