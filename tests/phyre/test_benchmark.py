@@ -63,3 +63,12 @@ def test_folds_are_read_as_ranges_or_lists_and_a_bad_one_is_named(capsys):
     assert "--folds '0-a': expected e.g. 0-9 or 0,1,2" in capsys.readouterr().err
     assert main(["phyre", "benchmark", "--out", "x", "--folds", "10"]) == 2
     assert "phyre has folds 0-9, got [10]" in capsys.readouterr().err
+
+
+def test_the_generate_stage_records_frames_at_the_recipes_stride(tmp_path):
+    from nff_vision.domains.phyre.benchmark import BenchmarkConfig, commands
+
+    gen = commands(BenchmarkConfig(stride=6), 1, tmp_path)["generate"]
+    assert gen[gen.index("--stride") + 1] == "6"
+    gen = commands(BenchmarkConfig(), 1, tmp_path)["generate"]
+    assert gen[gen.index("--stride") + 1] == "60"  # the shipped recipe's 1-s frames

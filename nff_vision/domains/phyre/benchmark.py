@@ -49,6 +49,7 @@ class BenchmarkConfig:
     tasks_per_template: int = 20
     actions_per_task: int = 10
     max_scan: int = 5000
+    stride: int = 60  # simulator steps between the training rollouts' frames (60 = 1 s, the shipped recipe's)
     nff_config: str = "models/phyre/config.json"  # relative: to the working directory, else to the repository
     nff_set: tuple[str, ...] = ()  # --set overrides of the NFF training, e.g. ("train.epochs=2",)
     classifier_config: str = "models/phyre/classifier.json"
@@ -96,7 +97,7 @@ def commands(cfg: BenchmarkConfig, fold: int, d: Path) -> dict[str, list[str]]:
         "generate": ["generate", "--setup", cfg.setup, "--fold", str(fold), "--out", str(d / "data"),
                      "--templates", str(cfg.templates), "--tasks-per-template", str(cfg.tasks_per_template),
                      "--actions-per-task", str(cfg.actions_per_task), "--max-scan", str(cfg.max_scan),
-                     "--workers", str(cfg.workers)],
+                     "--stride", str(cfg.stride), "--workers", str(cfg.workers)],
         "train": ["train", "--data", str(d / "data"), "--config", config_path(cfg.nff_config), "--out", str(d / "nff"),
                   *sets("--set", cfg.nff_set), "--device", cfg.device],
         "train-classifier": ["train-classifier", "--data", str(d / "data"), "--config", config_path(cfg.classifier_config),
