@@ -134,6 +134,8 @@ def test_coulomb_friction_is_bounded_by_the_normal_force_and_free_friction_is_no
         PhyreNFFConfig(friction="viscous")
     with pytest.raises(ValueError, match="friction_max"):
         PhyreNFFConfig(friction="coulomb", friction_max=0.0)
+    with pytest.raises(ValueError, match="contact_margin must be > 0.*force_scale=0"):
+        PhyreNFFConfig(contact_margin=0.0)  # the gap features divide by it
 
 
 def test_training_stopped_before_any_validated_epoch_still_writes_its_weights(one_template, tmp_path):

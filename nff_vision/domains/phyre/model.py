@@ -129,6 +129,9 @@ class PhyreNFFConfig:
                              f">= 1, got {self.impulse_restitution}, {self.impulse_friction}, {self.impulse_iterations}")
         if not self.accel_max >= 0:
             raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
+        if not self.contact_margin > 0:  # the pair features are gaps in units of the margin
+            raise ValueError(f"contact_margin must be > 0 scene units (0.02 ≈ 5 px), got {self.contact_margin}; "
+                             "to run the contact solver without the network's forces, set force_scale=0")
         if self.learn_impulse and self.contact_solver == "off":
             raise ValueError("learn_impulse=True learns the contact solver's restitution and friction; it needs "
                              "contact_solver='impulse'")
