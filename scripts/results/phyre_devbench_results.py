@@ -152,13 +152,13 @@ def training_table(ckpts: list[tuple[str, str]], gravity: bool = False) -> list[
         if val:
             best = min(val, key=lambda ev: ev[1])
             g = ""
-            if gravity:
+            if gravity:  # the loaded models' parameters (``learned`` implies ``gravity``)
                 force = models[name].force
                 g = f" {float(force.gravity.detach()):.3f} |"
-            if learned:
-                solver = force.cfg.contact_solver != "off"
-                constants = [float(torch.as_tensor(c).detach()) for c in force.contact_constants()]
-                g += " {:.3f} / {:.3f} |".format(*constants) if solver else " — |"
+                if learned:
+                    solver = force.cfg.contact_solver != "off"
+                    constants = [float(torch.as_tensor(c).detach()) for c in force.contact_constants()]
+                    g += " {:.3f} / {:.3f} |".format(*constants) if solver else " — |"
             rows.append(f"| {name} | {best[0]} | " + " ".join(f"{v:.2g}" for _, v in val) + f" |{g}")
     if not rows:
         return []
