@@ -75,17 +75,24 @@ class Contacts:
 
 
 def velocity_impulses(c: Contacts, v: torch.Tensor, w: torch.Tensor, restitution: torch.Tensor | float,
-                      friction: torch.Tensor | float, iterations: int = 8, threshold: float = 0.0
-                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                      friction: torch.Tensor | float, iterations: int = 8, threshold: float = 0.0,
+                      gap_speed: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``v`` ``[M, 2]``, ``w`` ``[M]`` after the contacts' impulses, and the accumulated normal impulse ``[C]``.
 
     A contact closing at speed ``u`` (its relative normal velocity ``-u < 0`` before the first iteration) is
     made to open at ``restitution * u`` if ``u > threshold`` (else to stop closing, as engines keep resting
     contacts from bouncing); one already opening gets no impulse. Friction opposes the sliding velocity up to
-    ``friction`` times the normal impulse (Coulomb). ``restitution`` and ``friction`` are scalars or ``[C]``."""
+    ``friction`` times the normal impulse (Coulomb). ``restitution`` and ``friction`` are scalars or ``[C]``.
+
+    ``gap_speed`` ``[C]`` (``>= 0``) makes contacts speculative (Catto, GDC 2013; Box2D): two bodies still
+    ``gap`` apart, a step ``h`` before they may meet, with ``gap_speed = gap / h``. Such a contact may close at
+    up to ``gap_speed`` during the step; closing faster, it is made to arrive exactly, bouncing by the
+    restitution for the rest of the step: the target is ``e u - (1 + e) gap_speed``, the mean normal velocity
+    of a body that meets the surface within the step and leaves it at ``e u`` (so a fast body cannot pass
+    through a thin one between two steps). ``gap_speed = 0`` is the touching contact above."""
     closing = -(c.relative(v, w) * c.n).sum(-1).clamp(max=0)
-    target = torch.where(closing > threshold, torch.as_tensor(restitution, dtype=v.dtype) * closing,
-                         torch.zeros_like(closing))
+    e = torch.where(closing > threshold, torch.as_tensor(restitution, dtype=v.dtype), torch.zeros_like(closing))
+    target = e * closing if gap_speed is None else e * closing - (1 + e) * gap_speed
     j_n = torch.zeros_like(c.k_n)
     j_t = torch.zeros_like(c.k_t)
     mu = torch.as_tensor(friction, dtype=v.dtype)

@@ -30,6 +30,26 @@ def test_a_slow_closing_contact_does_not_bounce_and_an_opening_one_gets_no_impul
     assert float(v[0, 1]) == 1.0 and float(j[0]) == 0.0
 
 
+@pytest.mark.parametrize("e", [0.0, 0.5])
+def test_a_speculative_contact_lets_a_ball_close_its_gap_and_no_further_and_bounces_inside_the_step(e):
+    """A ball 0.1 above the ground, a step of 0.1 s: falling at 0.5 it would not arrive, and keeps its speed;
+    falling at 2 it would sink 0.1 deep, so it is slowed to arrive exactly: with restitution e it meets the
+    ground after 0.05 s and rises at 2e for the rest of the step, a mean velocity of -1 + e (-gap / h + e (u -
+    gap / h)); the impulse is the momentum change (mass 1)."""
+    c = contacts([0], [-1], [[0.0, -1.0]], [[0.0, 0.0]], [[0.0, 1.0]], [1.0], [2.0])
+    gap_speed, w0 = torch.tensor([0.1 / 0.1], dtype=torch.float64), torch.zeros(1, dtype=torch.float64)
+    v, _, j = impulses.velocity_impulses(c, torch.tensor([[0.0, -0.5]], dtype=torch.float64), w0, e, 0.0,
+                                         gap_speed=gap_speed)
+    assert float(v[0, 1]) == -0.5 and float(j[0]) == 0.0
+    v, _, j = impulses.velocity_impulses(c, torch.tensor([[0.0, -2.0]], dtype=torch.float64), w0, e, 0.0,
+                                         gap_speed=gap_speed)
+    assert float(v[0, 1]) == pytest.approx(-1.0 + e * (2.0 - 1.0))
+    assert float(j[0]) == pytest.approx(float(v[0, 1]) + 2.0)
+    v, _, _ = impulses.velocity_impulses(c, torch.tensor([[0.0, -2.0]], dtype=torch.float64), w0, e, 0.0,
+                                         gap_speed=torch.zeros(1, dtype=torch.float64))
+    assert float(v[0, 1]) == pytest.approx(2.0 * e)  # gap 0: the touching contact
+
+
 def test_equal_masses_exchange_velocities_in_an_elastic_head_on_impact_and_keep_momentum_when_inelastic():
     # body 0 at the left moving right into body 1 at rest; the normal points from 1 towards 0 (to the left)
     c = contacts([0], [1], [[1.0, 0.0]], [[-1.0, 0.0]], [[-1.0, 0.0]], [1.0, 1.0], [1.0, 1.0])

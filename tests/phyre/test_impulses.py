@@ -52,6 +52,38 @@ def test_a_ball_landing_on_one_end_of_a_plank_on_a_pivot_tips_it_that_way_which_
     assert angle["projection"] == pytest.approx(0.0, abs=1e-6)
 
 
+@pytest.mark.parametrize("speed", [200.0, 400.0])
+def test_a_bar_dropped_fast_and_flat_on_another_lands_flat_on_top_with_speculative_contacts_and_a_manifold(speed):
+    """A bar falls flat at 200 (400) px/s onto a static bar 20 (40) px below: 10 (20) px per 0.05-s step,
+    more than the bars' 8-px thickness can stop by overlap. With speculative contacts (``speculative_margin``)
+    and a contact point at every touching sample (``impulse_manifold``) it stops on top, level, as a rigid
+    body does; with one contact point at the deepest sample and contacts only once overlapping (the
+    solver of every checkpoint before), it is hit at one corner, spins and falls off."""
+    objects = [("bar", BLACK, 128.0, BAR_Y), ("bar", GRAY, 128.0, BAR_Y + 8 + speed / 10)]
+    times = torch.linspace(0, 2, 41)
+    pose = {}
+    for name, cfg in {"rigid": {"speculative_margin": 0.06, "impulse_manifold": True}, "before": {}}.items():
+        model, q0, ctx = scene(objects, project=False, contact_solver="impulse", **cfg)
+        qd0 = torch.zeros_like(q0)
+        qd0[0, 1, 1] = -speed / SCENE
+        with torch.no_grad():
+            q, _ = silent(model).rollout(q0, qd0, ctx, times)
+        extent = model.prepare(ctx, q0)["extent"][0, 1]
+        pose[name] = (float(q[0, -1, 1, 1]) * SCENE, float((q[0, :, 1, 2] / extent).abs().max()))
+    y, turned = pose["rigid"]
+    assert y == pytest.approx(BAR_Y + 8, abs=PROJECT_SLOP_PX + 1.0) and turned < 0.02  # rad
+    assert pose["before"][1] > 0.5 or pose["before"][0] < BAR_Y
+
+
+def test_speculative_contacts_and_the_manifold_are_the_contact_solvers():
+    with pytest.raises(ValueError, match="speculative_margin"):
+        PhyreNFFConfig(speculative_margin=0.06)
+    with pytest.raises(ValueError, match="speculative_margin"):
+        PhyreNFFConfig(contact_solver="impulse", speculative_margin=-0.01)
+    with pytest.raises(ValueError, match="impulse_manifold"):
+        PhyreNFFConfig(impulse_manifold=True)
+
+
 def test_two_balls_pressed_together_are_pushed_apart_equally_and_oppositely():
     model, q0, ctx = scene([(20.0, GRAY, 100.0, 150.0), (20.0, GRAY, 100.0 + 40 - 6, 150.0)], project=False,
                            contact_solver="impulse")

@@ -88,8 +88,8 @@ def grid_sdf(sdf: torch.Tensor, grid_id: torch.Tensor, p: torch.Tensor) -> tuple
 
 def pair_contact(q_pos: torch.Tensor, q_cos: torch.Tensor, q_sin: torch.Tensor, q_points: torch.Tensor,
                  q_pad: torch.Tensor, s_pos: torch.Tensor, s_cos: torch.Tensor, s_sin: torch.Tensor,
-                 s_kind: torch.Tensor, s_radius: torch.Tensor, s_grid: torch.Tensor, sdf: torch.Tensor
-                 ) -> dict[str, torch.Tensor]:
+                 s_kind: torch.Tensor, s_radius: torch.Tensor, s_grid: torch.Tensor, sdf: torch.Tensor,
+                 samples: bool = False) -> dict[str, torch.Tensor]:
     """Contact between P query/source pairs (all inputs ``[P, ...]``, world frame, scene units).
 
     Query: centre ``q_pos`` [P, 2], rotation since its canonical pose (cos, sin) [P], body-frame samples
@@ -97,7 +97,9 @@ def pair_contact(q_pos: torch.Tensor, q_cos: torch.Tensor, q_sin: torch.Tensor, 
     ``s_kind`` [P] (0 grid SDF ``sdf[s_grid]``, 1 disc of ``s_radius``, 2-5 bottom/top/left/right wall).
 
     Returns ``gap`` [P] (negative when overlapping), unit ``normal`` [P, 2] pointing from the source towards
-    the query, and ``arm`` [P, 2], the contact point relative to the query's centre.
+    the query, and ``arm`` [P, 2], the contact point relative to the query's centre. With ``samples``, also
+    the same of every query sample: ``sample_gap`` [P, K], ``sample_normal`` and ``sample_arm`` [P, K, 2] (a
+    contact manifold: a bar lying flat on another touches it at several samples, not at one).
     """
     world = q_pos[:, None] + rotate(q_points, q_cos[:, None], q_sin[:, None])  # [P, K, 2]
     rel = world - s_pos[:, None]
@@ -118,4 +120,9 @@ def pair_contact(q_pos: torch.Tensor, q_cos: torch.Tensor, q_sin: torch.Tensor, 
     normal = take(grad)
     normal = normal / normal.norm(dim=-1, keepdim=True).clamp(min=1e-6)
     arm = take(world) - q_pos - q_pad[:, None] * normal
-    return {"gap": take(value) - q_pad, "normal": normal, "arm": arm}
+    out = {"gap": take(value) - q_pad, "normal": normal, "arm": arm}
+    if samples:
+        n_k = grad / grad.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+        out.update(sample_gap=value - q_pad[:, None], sample_normal=n_k,
+                   sample_arm=world - q_pos[:, None] - q_pad[:, None, None] * n_k)
+    return out

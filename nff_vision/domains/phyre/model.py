@@ -106,6 +106,18 @@ class PhyreNFFConfig:
     # and ``impulse_friction`` (clamped to [0, 1] and >= 0; gradients reach them through the impulses); False:
     # fixed at those values (every checkpoint before 2026-12-25)
     learn_impulse: bool = False
+    # > 0 (scene units; needs ``contact_solver='impulse'``): the solver's contacts are speculative up to this
+    # gap (``core.impulses.velocity_impulses``' ``gap_speed``): a body this close to another may close by at
+    # most the gap in the coming step, so a fast one stops at the surface it would otherwise have sunk into
+    # (at phyre's speeds, up to ~13 px per 0.05-s step; thin bars are 8 px). The broad phase looks this far too;
+    # the network still acts only within ``contact_margin``. 0 = contacts only once overlapping (every
+    # checkpoint before 2026-12-25)
+    speculative_margin: float = 0.0
+    # True (needs ``contact_solver='impulse'``): every outline sample of a body within the solver's reach of
+    # another is a contact point (a contact manifold), so a bar lying flat on another is held along its face,
+    # as a rigid-body engine holds it at both corners; False: one contact per pair, at its deepest sample
+    # (every checkpoint before 2026-12-25: a flat face landing flat is hit at one corner and spins)
+    impulse_manifold: bool = False
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -127,6 +139,12 @@ class PhyreNFFConfig:
         if not (0 <= self.impulse_restitution <= 1 and self.impulse_friction >= 0 and self.impulse_iterations >= 1):
             raise ValueError(f"impulse_restitution must be in [0, 1], impulse_friction >= 0 and impulse_iterations "
                              f">= 1, got {self.impulse_restitution}, {self.impulse_friction}, {self.impulse_iterations}")
+        if not self.speculative_margin >= 0 or (self.speculative_margin > 0 and self.contact_solver == "off"):
+            raise ValueError(f"speculative_margin must be >= 0 and needs contact_solver='impulse' when > 0, got "
+                             f"{self.speculative_margin} with contact_solver={self.contact_solver!r}")
+        if self.impulse_manifold and self.contact_solver == "off":
+            raise ValueError("impulse_manifold=True gives the contact solver several points per contact; it needs "
+                             "contact_solver='impulse'")
         if not self.accel_max >= 0:
             raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
         if not self.contact_margin > 0:  # the pair features are gaps in units of the margin
@@ -177,6 +195,13 @@ def equal_and_opposite(a: torch.Tensor, m_q: torch.Tensor, m_s: torch.Tensor, re
         return force_field.antisymmetric(a * m_q[:, None], rev) / m_q[:, None]
     share = torch.where(rev >= 0, m_s / (m_q + m_s), torch.ones_like(m_q))
     return force_field.antisymmetric(a, rev) * share[:, None]
+
+
+def pad_samples(t: torch.Tensor, k: int) -> torch.Tensor:
+    """``[P, k, ...]`` per-sample contact quantities ``t`` ``[P, j, ...]`` padded with samples that never touch
+    (gap ``inf``, normal and arm zero)."""
+    fill = float("inf") if t.dim() == 2 else 0.0
+    return torch.cat([t, t.new_full((t.shape[0], k - t.shape[1], *t.shape[2:]), fill)], 1)
 
 
 class PhyreForce(nn.Module):
@@ -254,7 +279,7 @@ class PhyreForce(nn.Module):
         if self.cfg.project_contacts:
             q, qd = self.separate(q, qd, ctx, g)
         if self.cfg.contact_solver == "impulse":
-            q, qd = self.impulses(q, qd, ctx, g)
+            q, qd = self.impulses(q, qd, ctx, g, h)
         if self.cfg.rest_speed_px > 0:
             qd = self.rest(qd, ctx, g, h)
         return q, qd
@@ -298,12 +323,14 @@ class PhyreForce(nn.Module):
         pad = lambda t: torch.cat([t, t.new_zeros(B * N, 1)], -1).view(B, N, 3)  # noqa: E731 - angle untouched
         return q + pad(dx), qd + pad(dv)
 
-    def impulses(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], g: dict
-                 ) -> tuple[torch.Tensor, torch.Tensor]:
+    def impulses(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], g: dict,
+                 h: torch.Tensor | float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
         """Hard contact ``[B, N, 3]`` -> ``[B, N, 3]`` (``contact_solver='impulse'``): the overlapping pairs of
         the geometry ``g`` become contacts of ``core.impulses`` (a pair of movable objects once, in the direction
         that sees the deeper overlap: a disc's exact outline rather than a polygon's samples), static objects
-        and walls immovable; velocities get the contact impulses, positions and angles the pseudo-impulses."""
+        and walls immovable; velocities get the contact impulses, positions and angles the pseudo-impulses.
+        With ``speculative_margin`` and a step ``h`` != 0, pairs closer than that margin join as speculative
+        contacts, each allowed to close by its gap in the next step of length ``|h|``."""
         B, N = q.shape[:2]
         geo = g["geo"]
         b, qi, obj_s, is_wall = g["b"], g["q"], g["obj_s"], g["is_wall"]
@@ -312,22 +339,30 @@ class PhyreForce(nn.Module):
         rev = force_field.reverse_pairs(b, qi, g["s"], N + N_WALLS, s_movable)
         other = geo["gap"][rev.clamp(min=0)]
         deeper = (geo["gap"] < other) | ((geo["gap"] == other) & (qi < g["s"]))
-        keep = (geo["gap"] < 0) & ((rev < 0) | deeper)
+        speculative = self.cfg.speculative_margin > 0 and float(h) != 0
+        reach = self.cfg.speculative_margin if speculative else 0.0
+        keep = (geo["gap"] < reach) & ((rev < 0) | deeper)
         if not bool(keep.any()):
             return q, qd
         b, qi, obj_s, s_movable = b[keep], qi[keep], obj_s[keep], s_movable[keep]
-        n, arm, gap = geo["normal"][keep], geo["arm"][keep], geo["gap"][keep]
-        point = g["q_pos"][keep] + arm
+        n, arm, gap, q_pos, s_pos = geo["normal"][keep], geo["arm"][keep], geo["gap"][keep], g["q_pos"][keep], g["s_pos"][keep]
+        if self.cfg.impulse_manifold:  # every sample within reach of a kept pair is a contact of its own
+            p, k = (geo["sample_gap"][keep] < reach).nonzero(as_tuple=True)
+            pk = keep.nonzero()[:, 0][p]
+            b, qi, obj_s, s_movable, q_pos, s_pos = b[p], qi[p], obj_s[p], s_movable[p], q_pos[p], s_pos[p]
+            n, arm, gap = geo["sample_normal"][pk, k], geo["sample_arm"][pk, k], geo["sample_gap"][pk, k]
+        point = q_pos + arm
         on = movable.reshape(-1).to(q.dtype)
         inv_m = on / ctx["area"].reshape(-1)
         inv_i = on / ctx["inertia"].reshape(-1)
         c = impulses.Contacts(b * N + qi, torch.where(s_movable, b * N + obj_s, torch.full_like(b, -1)), arm,
-                              point - g["s_pos"][keep], n, inv_m, inv_i)
+                              point - s_pos, n, inv_m, inv_i)
         rho = ctx["extent"].reshape(-1)
         v, w = qd[..., :2].reshape(-1, 2), qd[..., 2].reshape(-1) / rho
         restitution, friction = self.contact_constants()
+        gap_speed = gap.clamp(min=0) / abs(float(h)) if speculative else None
         v, w, _ = impulses.velocity_impulses(c, v, w, restitution, friction, self.cfg.impulse_iterations,
-                                             BOUNCE_PX / contact.SCENE)
+                                             BOUNCE_PX / contact.SCENE, gap_speed)
         dx, dphi = impulses.position_impulses(c, -gap - PROJECT_SLOP_PX / contact.SCENE)
         qd = torch.cat([v, (w * rho)[:, None]], -1).view(B, N, 3)
         return q + torch.cat([dx, (dphi * rho)[:, None]], -1).view(B, N, 3), qd
@@ -467,30 +502,37 @@ class PhyreForce(nn.Module):
 
     def contact(self, q_pos, q_cos, q_sin, b, qi, s_pos, s_cos, s_sin, s_kind, s_radius, s_grid, ctx):
         """``contact.pair_contact`` for every pair; a disc query (one sample: its centre) is evaluated at one
-        point instead of ``K`` identical ones."""
+        point instead of ``K`` identical ones. With ``impulse_manifold``, every sample's contact too (a disc's
+        one sample, then ``K - 1`` that never touch: gap ``inf``)."""
         radius = ctx["radius"][b, qi]
         groups = [(radius > 0).nonzero()[:, 0], (radius <= 0).nonzero()[:, 0]]
+        K = ctx["points"].shape[2]
+        manifold = self.cfg.impulse_manifold
         parts = []
-        for idx, k in zip(groups, (1, ctx["points"].shape[2])):
-            parts.append(contact.pair_contact(q_pos[idx], q_cos[idx], q_sin[idx], ctx["points"][b[idx], qi[idx], :k],
-                                              radius[idx], s_pos[idx], s_cos[idx], s_sin[idx], s_kind[idx],
-                                              s_radius[idx], s_grid[idx], self.bank.sdf))
+        for idx, k in zip(groups, (1, K)):
+            part = contact.pair_contact(q_pos[idx], q_cos[idx], q_sin[idx], ctx["points"][b[idx], qi[idx], :k],
+                                        radius[idx], s_pos[idx], s_cos[idx], s_sin[idx], s_kind[idx],
+                                        s_radius[idx], s_grid[idx], self.bank.sdf, samples=manifold)
+            if manifold and k < K:
+                part = {key: pad_samples(v, K) if key.startswith("sample_") else v for key, v in part.items()}
+            parts.append(part)
         back = torch.argsort(torch.cat(groups))  # the pairs' original order
         return {key: torch.cat([p[key] for p in parts])[back] for key in parts[0]}
 
     def candidates(self, pos: torch.Tensor, rho: torch.Tensor, ctx: dict[str, torch.Tensor]):
         """Broad phase: ``(b, q, s)`` of movable queries (``ctx['mov_b']``, ``ctx['mov_i']``, listed once per
         rollout by ``PhyreSimulator.prepare``) and the sources (objects, then walls) whose bounding circles
-        come within ``contact_margin`` of them, in ``(b, q, s)`` order. Static objects are never queried, so
+        come within ``contact_margin`` (or ``speculative_margin``) of them, in ``(b, q, s)`` order. Static objects are never queried, so
         the cost grows with movable objects times objects, not objects squared."""
         N = pos.shape[1]
         mb, mi = ctx["mov_b"], ctx["mov_i"]  # [M]
         p, r = pos[mb, mi], rho[mb, mi]  # [M, 2], [M]
         dist = (p[:, None] - pos[mb]).norm(dim=-1)  # [M, N]
-        near = dist - r[:, None] - rho[mb] < self.cfg.contact_margin
+        margin = max(self.cfg.contact_margin, self.cfg.speculative_margin)
+        near = dist - r[:, None] - rho[mb] < margin
         near &= ctx["valid"][mb] & (torch.arange(N, device=pos.device) != mi[:, None])
         to_wall = torch.stack([p[:, 1], 1 - p[:, 1], p[:, 0], 1 - p[:, 0]], -1)  # [M, 4]
-        near = torch.cat([near, to_wall - r[:, None] < self.cfg.contact_margin], 1)
+        near = torch.cat([near, to_wall - r[:, None] < margin], 1)
         m, s = near.nonzero(as_tuple=True)
         return mb[m], mi[m], s
 
