@@ -135,6 +135,26 @@ def other_plans(dirs: list[str], main_dir: str, res: dict, worker) -> list[tuple
     return out
 
 
+def template_table(tasks: list[str], res: dict, against: list[tuple[str, dict]] = ()) -> str:
+    """Per template: the analytic and classifier AUCCESS of this plan and of each ``against`` plan (means of the
+    tasks' own AUCCESS), and this plan's analytic order paired with the first ``against`` plan's."""
+    plans = [("this plan", res)] + list(against)
+    keys = [k for k in ("analytic", "classifier") if k in res]
+    head = [f"{k}, {label}" for label, _ in plans for k in keys if k in _]
+    lines = ["| template | tasks | " + " | ".join(head) + (" | analytic − analytic of " + against[0][0] + " ± SE"
+                                                          if against else "") + " |"]
+    lines.append("| --- " * (2 + len(head) + bool(against)) + "|")
+    for template in sorted({t.split(":")[0] for t in tasks}):
+        idx = [i for i, t in enumerate(tasks) if t.split(":")[0] == template]
+        pick = lambda r, k: [r[k]["per_task_auccess"][i] for i in idx]  # noqa: E731
+        cells = [f"{sum(pick(r, k)) / len(idx):.1f}" for _, r in plans for k in keys if k in r]
+        if against:
+            d = paired(pick(res, "analytic"), pick(against[0][1], "analytic"))
+            cells.append(f"{d['mean']:+.1f} ± {d['se']:.1f}")
+        lines.append(f"| {template} | {len(idx)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def scorer_table(scores: dict) -> str:
     lines = ["| test set | scorer on | accuracy | ROC AUC | Brier | ECE |", "| --- | --- | --- | --- | --- | --- |"]
     for name, res in scores.items():
@@ -197,6 +217,10 @@ predicting and scoring{'' if rss_p is None else f'; peak memory {rss_p:.2f} GiB'
 {plan_table(res, rows)}
 
 {paired_table(res, against)}
+
+Per template (AUCCESS, analytic and classifier order):
+
+{template_table(planned_tasks(args.plan), res, against)}
 
 {prediction_line(ev, args.test_data)}
 
