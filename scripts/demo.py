@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> None:
 
     print(f"[1/6] generating PHYRE rollouts with the real simulator -> {data}")
     gen = GenerateConfig(templates=a.templates, tasks_per_template=a.tasks_per_template,
-                         actions_per_task=a.actions_per_task, max_scan=3000)
+                         actions_per_task=a.actions_per_task, max_scan=3000,
+                         stride=6)  # frames 0.1 s apart: models/phyre/config.json trains on 1-s windows of them
     ds = generate(data, gen, workers=2)
     info = ds.summary()
     print(f"      {info['tasks']} tasks, {info['trajectories']} rollouts ({info['solved']} solved)")

@@ -192,7 +192,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                              ("actions_per_task", "simulated actions per training task (default 10, the recipe of record)"),
                              ("max_scan", "candidates simulated per training task at most (default 5000)"),
                              ("stride", "simulator steps (1/60 s) between the training rollouts' frames "
-                                        "(default 60: 1 s, the shipped recipe's; the dense recipes train on 6)"),
+                                        "(default 6: 0.1 s, the shipped recipe's; 60 = 1 s for models/phyre/config_sparse.json)"),
                              ("plan_tasks_per_template", "test tasks per test template (default 0 = all)"),
                              ("workers", "simulator processes of the generate stage (default 2)")):
         bm.add_argument("--" + field.replace("_", "-"), dest=field, type=int, default=getattr(defaults, field), help=help_text)

@@ -68,7 +68,7 @@ def test_folds_are_read_as_ranges_or_lists_and_a_bad_one_is_named(capsys):
 def test_the_generate_stage_records_frames_at_the_recipes_stride(tmp_path):
     from nff_vision.domains.phyre.benchmark import BenchmarkConfig, commands
 
-    gen = commands(BenchmarkConfig(stride=6), 1, tmp_path)["generate"]
-    assert gen[gen.index("--stride") + 1] == "6"
+    gen = commands(BenchmarkConfig(stride=60), 1, tmp_path)["generate"]
+    assert gen[gen.index("--stride") + 1] == "60"
     gen = commands(BenchmarkConfig(), 1, tmp_path)["generate"]
-    assert gen[gen.index("--stride") + 1] == "60"  # the shipped recipe's 1-s frames
+    assert gen[gen.index("--stride") + 1] == "6"  # the shipped recipe's frames, 0.1 s apart

@@ -146,7 +146,7 @@ def test_a_corrupt_benchmark_file_is_named_with_its_field(built, tmp_path):
 
 
 def test_test_time_overrides_go_through_the_strict_config_path():
-    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
+    nff = load_model(str(MODELS / "phyre" / "nff_sparse.pt"))  # soft contacts, so the projection may be switched on
     devbench.with_overrides(nff, ["model.project_contacts=true", "model.gravity=-0.234"])
     assert nff.force.cfg.project_contacts and float(nff.force.gravity) == pytest.approx(-0.234)
     with pytest.raises(KeyError, match="project_contact"):
@@ -170,7 +170,7 @@ def test_a_test_time_contact_constant_replaces_the_learned_one_it_names_only():
 
 
 def test_a_probe_applies_test_time_changes_to_the_run_they_name_only():
-    ckpt = str(MODELS / "phyre" / "nff.pt")
+    ckpt = str(MODELS / "phyre" / "nff_sparse.pt")  # trained with soft contacts only
     runs, models = devbench.probe_models([f"plain={ckpt}", f"hard={ckpt}"], ["hard=model.contact_solver=impulse"])
     assert [name for name, _ in runs] == ["plain", "hard"]
     assert models["plain"].force.cfg.contact_solver == "off" and models["hard"].force.cfg.contact_solver == "impulse"

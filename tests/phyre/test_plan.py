@@ -174,7 +174,8 @@ def test_spread_order_passes_over_near_copies_of_earlier_picks():
 
 def test_refining_on_an_observed_failure_lowers_the_error_on_it(small, worker):
     """The rollout a failed attempt shows is the simulator's (it replays the stored one exactly); a few
-    fine-tuning steps on it lower the shipped NFF's 1-s error on that rollout, and leave the NFF as it was."""
+    fine-tuning steps on it lower the sparse NFF's 1-s error on that rollout (``nff_sparse.pt``, trained on 1-s
+    frames as this rollout's), and leave the NFF as it was."""
     from nff_vision.core.data import segments
     from nff_vision.core.train import TrainConfig, segment_loss
     from nff_vision.domains.phyre.refine import RefineConfig, observed_shard, refine
@@ -186,7 +187,7 @@ def test_refining_on_an_observed_failure_lowers_the_error_on_it(small, worker):
     assert seen.statuses.tolist() == [-1]
     np.testing.assert_array_equal(seen.poses[0], shard.poses[k])
     np.testing.assert_array_equal(seen.images[0], shard.images[k])
-    nff = load_model(str(MODELS / "phyre" / "nff.pt"))
+    nff = load_model(str(MODELS / "phyre" / "nff_sparse.pt"))
     before = {n: p.clone() for n, p in nff.state_dict().items()}
     tuned = refine(nff, [seen], RefineConfig(steps=10, lr=3e-4))
 

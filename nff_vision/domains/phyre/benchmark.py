@@ -49,7 +49,7 @@ class BenchmarkConfig:
     tasks_per_template: int = 20
     actions_per_task: int = 10
     max_scan: int = 5000
-    stride: int = 60  # simulator steps between the training rollouts' frames (60 = 1 s, the shipped recipe's)
+    stride: int = 6  # simulator steps between the training rollouts' frames (6 = 0.1 s, the shipped recipe's)
     nff_config: str = "models/phyre/config.json"  # relative: to the working directory, else to the repository
     nff_set: tuple[str, ...] = ()  # --set overrides of the NFF training, e.g. ("train.epochs=2",)
     classifier_config: str = "models/phyre/classifier.json"
