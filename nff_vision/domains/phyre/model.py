@@ -345,7 +345,8 @@ class PhyreForce(nn.Module):
         if not bool(keep.any()):
             return q, qd
         b, qi, obj_s, s_movable = b[keep], qi[keep], obj_s[keep], s_movable[keep]
-        n, arm, gap, q_pos, s_pos = geo["normal"][keep], geo["arm"][keep], geo["gap"][keep], g["q_pos"][keep], g["s_pos"][keep]
+        n, arm, gap = geo["normal"][keep], geo["arm"][keep], geo["gap"][keep]
+        q_pos, s_pos = g["q_pos"][keep], g["s_pos"][keep]
         if self.cfg.impulse_manifold:  # every sample within reach of a kept pair is a contact of its own
             p, k = (geo["sample_gap"][keep] < reach).nonzero(as_tuple=True)
             pk = keep.nonzero()[:, 0][p]
