@@ -197,10 +197,9 @@ def equal_and_opposite(a: torch.Tensor, m_q: torch.Tensor, m_s: torch.Tensor, re
     return force_field.antisymmetric(a, rev) * share[:, None]
 
 
-def pad_samples(t: torch.Tensor, k: int) -> torch.Tensor:
-    """``[P, k, ...]`` per-sample contact quantities ``t`` ``[P, j, ...]`` padded with samples that never touch
-    (gap ``inf``, normal and arm zero)."""
-    fill = float("inf") if t.dim() == 2 else 0.0
+def pad_samples(t: torch.Tensor, k: int, fill: float) -> torch.Tensor:
+    """``[P, k, ...]`` per-sample contact quantities ``t`` ``[P, j, ...]`` padded with ``fill`` (samples that never
+    touch: gap ``inf``, normal and arm zero)."""
     return torch.cat([t, t.new_full((t.shape[0], k - t.shape[1], *t.shape[2:]), fill)], 1)
 
 
@@ -515,7 +514,8 @@ class PhyreForce(nn.Module):
                                         radius[idx], s_pos[idx], s_cos[idx], s_sin[idx], s_kind[idx],
                                         s_radius[idx], s_grid[idx], self.bank.sdf, samples=manifold)
             if manifold and k < K:
-                part = {key: pad_samples(v, K) if key.startswith("sample_") else v for key, v in part.items()}
+                part = {key: pad_samples(v, K, float("inf") if key == "sample_gap" else 0.0)
+                        if key.startswith("sample_") else v for key, v in part.items()}
             parts.append(part)
         back = torch.argsort(torch.cat(groups))  # the pairs' original order
         return {key: torch.cat([p[key] for p in parts])[back] for key in parts[0]}
