@@ -1,0 +1,62 @@
+"""The impulse solver on hand-made scenes (gravity and the solver alone, the network silent): a bar dropped flat
+onto a static bar at several speeds, with and without speculative contacts and the contact manifold
+(``PhyreNFFConfig.speculative_margin``, ``impulse_manifold``). Writes the block ``phyre-rigid-contact``.
+
+    .venv/bin/python scripts/studies/phyre_rigid_contact.py
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import sys
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))  # the tests' hand-made scenes
+
+from nff_vision.domains.phyre.states import SCENE  # noqa: E402
+from nff_vision.report import machine, replace_section  # noqa: E402
+from nff_vision.runtime import configure  # noqa: E402
+from tests.phyre.scenes import BAR_Y, BLACK, GRAY, scene  # noqa: E402
+from tests.phyre.test_impulses import silent  # noqa: E402
+
+SOLVERS = {"contacts once overlapping, one point per pair (every checkpoint before 2026-12-25)": {},
+           "speculative contacts (0.06) and a contact manifold": {"speculative_margin": 0.06, "impulse_manifold": True}}
+SPEEDS = (100.0, 200.0, 300.0, 400.0)  # px/s, dropped from speed / 10 px above (one 0.1-s flight)
+
+
+def drop(speed: float, cfg: dict) -> tuple[float, float]:
+    """Final height (px) and largest turn (deg) over 2 s of a bar falling flat at ``speed`` onto a static bar."""
+    model, q0, ctx = scene([("bar", BLACK, 128.0, BAR_Y), ("bar", GRAY, 128.0, BAR_Y + 8 + speed / 10)],
+                           project=False, contact_solver="impulse", **cfg)
+    qd0 = torch.zeros_like(q0)
+    qd0[0, 1, 1] = -speed / SCENE
+    with torch.no_grad():
+        q, _ = silent(model).rollout(q0, qd0, ctx, torch.linspace(0, 2, 41))
+    extent = model.prepare(ctx, q0)["extent"][0, 1]
+    return float(q[0, -1, 1, 1]) * SCENE, float((q[0, :, 1, 2] / extent).abs().max()) * 57.2958
+
+
+def main() -> None:
+    configure()
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--results", default=str(ROOT / "docs/RESULTS.md"), help="\"\" = print only")
+    a = ap.parse_args()
+    lines = [f"Produced {datetime.date.today().isoformat()} on {machine()} by "
+             "`python scripts/studies/phyre_rigid_contact.py`. A bar (120 × 8 px) falls flat onto a static bar; "
+             f"resting on top its centre is at {BAR_Y + 8:g} px (the solver tolerates 1 px of overlap).", "",
+             "| solver | speed (px/s) | final height (px) | largest turn (deg) |", "| --- | --- | --- | --- |"]
+    for name, cfg in SOLVERS.items():
+        for v in SPEEDS:
+            y, turn = drop(v, cfg)
+            lines.append(f"| {name} | {v:g} | {y:.1f} | {turn:.1f} |")
+    block = "\n".join(lines)
+    print(block)
+    if a.results:
+        replace_section(a.results, "phyre-rigid-contact", block)
+
+
+if __name__ == "__main__":
+    main()
