@@ -23,7 +23,7 @@ $(PHYRE_VENV)/.installed: scripts/find_python39.sh constraints-phyre.txt
 	touch $@
 
 test: setup
-	$(VENV)/bin/python -m pytest -q tests
+	$(VENV)/bin/python -m pytest -q --durations=15 tests
 
 test-fast: setup
 	$(VENV)/bin/python -m pytest -q -m "not slow" tests

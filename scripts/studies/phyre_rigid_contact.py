@@ -8,19 +8,16 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import sys
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))  # the tests' hand-made scenes
+from nff_vision.domains.phyre.scenes import BAR_Y, BLACK, GRAY, scene, silent
+from nff_vision.domains.phyre.states import SCENE
+from nff_vision.report import machine, replace_section
+from nff_vision.runtime import configure
 
-from nff_vision.domains.phyre.states import SCENE  # noqa: E402
-from nff_vision.report import machine, replace_section  # noqa: E402
-from nff_vision.runtime import configure  # noqa: E402
-from tests.phyre.scenes import BAR_Y, BLACK, GRAY, scene  # noqa: E402
-from tests.phyre.test_impulses import silent  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 SOLVERS = {"contacts once overlapping, one point per pair (every checkpoint before 2026-12-25)": {},
            "speculative contacts (0.06) and a contact manifold": {"speculative_margin": 0.06, "impulse_manifold": True}}

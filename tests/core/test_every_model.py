@@ -9,7 +9,7 @@ import torch
 from nff_vision.core.checkpoint import load_model, save_checkpoint
 from nff_vision.core.registry import create_model, list_models
 
-from ..phyre import scenes
+from nff_vision.domains.phyre import scenes
 
 SMALL = {"hidden": 16, "layers": 2}
 TIMES = torch.arange(4, dtype=torch.float32) * 0.1

@@ -3,9 +3,8 @@ import pytest
 import torch
 
 from nff_vision.domains.phyre.model import PROJECT_SLOP_PX, PhyreNFFConfig
+from nff_vision.domains.phyre.scenes import BAR_Y, BLACK, GRAY, scene, silent
 from nff_vision.domains.phyre.states import SCENE
-
-from .scenes import BAR_Y, BLACK, GRAY, scene
 
 TIMES = torch.linspace(0, 2, 21)
 
@@ -23,16 +22,6 @@ def test_a_ball_dropped_on_a_static_bar_comes_to_rest_on_top_of_it():
     assert float(q[0, -1, 1, 1]) * SCENE == pytest.approx(BAR_Y + 4 + 10, abs=PROJECT_SLOP_PX + 1.0)
     assert abs(float(qd[0, -1, 1, 1])) < 0.05
     assert float(model.force.overlap(q, full)) * SCENE <= PROJECT_SLOP_PX + 1.5
-
-
-def silent(model):
-    """The model with its network's contact terms switched off (no repulsion, friction or free torque):
-    what remains is gravity and the hard contacts, a rigid-body engine."""
-    with torch.no_grad():
-        model.force.field.out.weight.zero_()
-        model.force.field.out.bias.fill_(0.0)
-        model.force.field.out.bias[0] = -40.0  # softplus(-40): no repulsion
-    return model
 
 
 @pytest.mark.parametrize("side", [40.0, -40.0])

@@ -198,7 +198,7 @@ def test_per_member_steps_are_refused_by_name_for_the_vision_nff():
     the adaptive norm 'own' is refused instead of integrating the wrong objects."""
     from nff_vision.core.integrate import IntegratorConfig
 
-    from .scenes import GRAY, scene
+    from nff_vision.domains.phyre.scenes import GRAY, scene
 
     model, q0, ctx = scene([(10.0, GRAY, 100.0, 150.0)], project=False)
     model.integrator = IntegratorConfig("adaptive", tol=1e-6, norm="own")

@@ -307,7 +307,10 @@ def test_classifier_learns_from_the_rollouts_planning_shows_it(small, tmp_path):
         assert np.isfinite(want["rotation"]).all()  # 00004:567 has a one-pixel object (extent clamped)
         n = st["obj_id"].shape[1]
         got = pred.q[lo:lo + len(sh), :, :n].double().numpy()
-        np.testing.assert_allclose(got[..., :2] * SCENE, want["com"], atol=1e-2)
+        # batching changes float rounding (~1e-4 px); the impulse solver's contacts switch on at a threshold,
+        # so on some CPUs that rounding grows to ~0.1 px by the time a contact begins. A padding fault moves
+        # objects by many pixels.
+        np.testing.assert_allclose(got[..., :2] * SCENE, want["com"], atol=0.5)
         assert not np.allclose(got, traj.q[lo:lo + len(sh), :, :n].numpy(), atol=1e-3)  # not the true rollouts
         lo += len(sh)
     torch.testing.assert_close(pred.q[:, 0], traj.q[:, 0])  # predicted from the true frame 0

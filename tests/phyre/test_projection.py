@@ -5,7 +5,7 @@ import torch
 from nff_vision.domains.phyre.model import PROJECT_SLOP_PX
 from nff_vision.domains.phyre.states import SCENE
 
-from .scenes import BAR_Y, BLACK, GRAY, scene
+from nff_vision.domains.phyre.scenes import BAR_Y, BLACK, GRAY, scene
 
 def test_a_ball_sunk_into_a_static_bar_is_moved_out_and_stops_moving_into_it():
     top = BAR_Y + 4

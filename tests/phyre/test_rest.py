@@ -4,7 +4,7 @@ import torch
 
 from nff_vision.domains.phyre.states import SCENE
 
-from .scenes import BAR_Y, BLACK, GRAY, scene
+from nff_vision.domains.phyre.scenes import BAR_Y, BLACK, GRAY, scene
 
 REST = {"rest_speed_px": 2.0, "rest_time": 0.5, "free_torque": False}  # no spin from an untrained torque
 TIMES = torch.linspace(0, 3, 31)

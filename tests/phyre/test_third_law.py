@@ -5,7 +5,7 @@ import torch
 
 from nff_vision.domains.phyre.model import equal_and_opposite, reverse_pairs
 
-from .scenes import GRAY, scene
+from nff_vision.domains.phyre.scenes import GRAY, scene
 
 
 def test_reverse_pairs_finds_the_opposite_direction_of_movable_pairs_only():

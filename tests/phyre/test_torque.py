@@ -1,7 +1,7 @@
 """Where a body's turning comes from in the vision NFF (``PhyreNFFConfig.free_torque``)."""
 import torch
 
-from .scenes import BAR_Y, GRAY, scene
+from nff_vision.domains.phyre.scenes import BAR_Y, GRAY, scene
 
 
 def spin_of_a_ball_dropped_on_a_bar(free_torque: bool, torque_bias: float) -> torch.Tensor:

@@ -1,4 +1,5 @@
-"""Small hand-made PHYRE scenes (a bar, balls) over an untrained vision NFF, for physics tests."""
+"""Small hand-made PHYRE scenes (a bar, balls) over an untrained vision NFF: the physics tests' scenes and
+``scripts/studies/phyre_rigid_contact.py``'s."""
 import numpy as np
 import torch
 
@@ -38,3 +39,13 @@ def scene(objects: list[tuple[int, int, float, float]], project: bool = True, **
            "color": torch.tensor([[c for _, c, _, _ in objects]]), "theta0": torch.zeros(1, len(objects)),
            "movable": torch.tensor([[float(c != BLACK) for _, c, _, _ in objects]])}
     return model, q0, ctx
+
+
+def silent(model):
+    """The model with its network's contact terms switched off (no repulsion, friction or free torque):
+    what remains is gravity and the hard contacts, a rigid-body engine."""
+    with torch.no_grad():
+        model.force.field.out.weight.zero_()
+        model.force.field.out.bias.fill_(0.0)
+        model.force.field.out.bias[0] = -40.0  # softplus(-40): no repulsion
+    return model
