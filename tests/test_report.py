@@ -1,7 +1,11 @@
 """Sections of docs/RESULTS.md are rewritten between their markers, and nothing else is touched."""
+import runpy
+
 import pytest
 
 from nff_vision.report import replace_section
+
+from .paths import REPO
 
 
 def test_replace_section_fills_an_empty_section_and_rewrites_a_full_one(tmp_path):
@@ -83,10 +87,20 @@ def test_the_readme_headline_is_what_the_results_say():
     import sys
 
     from nff_vision.report import read_section
-    from tests.paths import REPO
 
     block = subprocess.run([sys.executable, str(REPO / "scripts/results/readme_headline.py"), "--print"], capture_output=True,
                            text=True, check=True).stdout
     for doc in ("README.md", "docs/RESULTS.md"):
         assert read_section(REPO / doc, "headline").strip() == block.strip(), doc
     assert "| PHYRE: AUCCESS, cross-template fold 1" in block and "RPIN 36.58" in block
+
+
+def test_regenerate_reruns_a_block_with_the_weights_it_read_on_its_day():
+    """A block produced while ``models/phyre/nff.pt`` held the sparse model is rerun on ``nff_sparse.pt``;
+    one produced since reads the shipped file."""
+    ns = runpy.run_path(str(REPO / "scripts/results/regenerate.py"), run_name="regenerate")
+    cmd = "python scripts/x.py --run shipped=models/phyre/nff.pt --run other=models/phyre/nff.pt.bak"
+    assert ns["as_produced"](cmd, "2026-12-21") == ("python scripts/x.py --run shipped=models/phyre/nff_sparse.pt "
+                                                    "--run other=models/phyre/nff.pt.bak")
+    assert ns["as_produced"](cmd, "2026-12-25") == cmd
+    assert ns["as_produced"](cmd, None) == cmd

@@ -1,6 +1,7 @@
 """Checks that docs/RESULTS.md's script-written blocks regenerate to the same text: each chosen block's
 recorded command is run again, writing into a scratch copy of the file, and the new block is compared
-with the kept one line by line (the first line's date and machine aside); a block whose numbers all repeat
+with the kept one line by line (the first line's date and machine aside; a shipped checkpoint replaced since
+the block was produced is read from where its weights are kept now, ``REPLACED``); a block whose numbers all repeat
 in order, but whose words changed since (the scripts' wording evolves) or that reports more numbers now
 (a column added since), is reported as such.
 
@@ -31,15 +32,27 @@ ROOT = Path(__file__).resolve().parents[2]
 BLOCK = re.compile(r"<!-- ([\w.-]+):begin -->\n(.*?)<!-- \1:end -->", re.S)
 COMMAND = re.compile(r"^(?:Produced|Measured) .*? by\s+`(python (scripts/[\w/]+\.py)[^`]*)`", re.S)
 FIRST_LINE = re.compile(r"^(Produced|Measured) [^\n]*? on .*? by")  # the date and machine change; the rest must not
+PRODUCED = re.compile(r"^(?:Produced|Measured) (\d{4}-\d{2}-\d{2})")
+# shipped weights replaced since: (path, first day it held them, day it was replaced, where they are kept now)
+REPLACED = [("models/phyre/nff.pt", "2026-12-16", "2026-12-25", "models/phyre/nff_sparse.pt")]
 
 
 def blocks(results: Path) -> list[tuple[str, str | None, str | None]]:
     """``(name, command, script)`` of every block of ``results``; command and script None if not recorded."""
     out = []
     for name, body in BLOCK.findall(results.read_text()):
-        m = COMMAND.match(body)
-        out.append((name, m.group(1) if m else None, m.group(2) if m else None))
+        m, day = COMMAND.match(body), PRODUCED.match(body)
+        out.append((name, as_produced(m.group(1), day and day.group(1)) if m else None, m.group(2) if m else None))
     return out
+
+
+def as_produced(command: str, produced: str | None) -> str:
+    """``command`` with each shipped checkpoint it names replaced by where the weights it read on the day
+    ``produced`` (``YYYY-MM-DD``) are kept now; the command itself when none was replaced since."""
+    for path, first, replaced, kept in REPLACED:
+        if produced and first <= produced < replaced:
+            command = re.sub(rf"(?<![\w/.]){re.escape(path)}(?![\w/.])", kept, command)
+    return command
 
 
 def missing_inputs(command: str) -> list[str]:
