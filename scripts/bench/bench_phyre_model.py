@@ -10,6 +10,7 @@ the real simulator: ``nff phyre evaluate --integrator``).
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import time
 
@@ -21,6 +22,7 @@ from nff_vision.core.integrate import IntegratorConfig
 from nff_vision.core.registry import create_model
 from nff_vision.domains.phyre.bridge import PhyreWorker
 from nff_vision.domains.phyre.dataset import PhyreDataset, action_cache
+from nff_vision.domains.phyre.devbench import with_overrides
 from nff_vision.domains.phyre.api import predict_states
 from nff_vision.domains.phyre.goal import goal_gap, goal_score
 from nff_vision.domains.phyre.states import BankBuilder, candidate_states, is_movable, shard_states
@@ -48,9 +50,13 @@ def main() -> None:
     p.add_argument("--tasks", default="00000:001,00013:011", help="tasks whose candidates are scored")
     p.add_argument("--integrators", default="verlet:0.05",
                    help="comma-separated METHOD:STEP test-time integrators timed beside the checkpoint's ('' = none)")
+    p.add_argument("--set", nargs="*", default=[], metavar="model.KEY=VALUE",
+                   help="also time the NFF rollout with these test-time changes to its model config (the strict "
+                        "override path of `nff phyre devbench --set`), against the checkpoint's, e.g. "
+                        "model.speculative_margin=0.06 model.impulse_manifold=true")
     p.add_argument("--project", action="store_true",
-                   help="also time the NFF rollout with the non-penetration projection switched on "
-                        "(model.project_contacts), against it off")
+                   help="also time the NFF rollout with the non-penetration projection switched on, against it "
+                        "off (as --set model.project_contacts=true, timed both ways)")
     args = p.parse_args()
     alternatives = [IntegratorConfig.parse(x) for x in args.integrators.split(",") if x]
     torch.manual_seed(0)
@@ -69,15 +75,21 @@ def main() -> None:
 
     model = (load_model(args.ckpt) if args.ckpt else create_model("phyre_nff", {})).eval()
     clf = (load_model(args.classifier) if args.classifier else create_model("phyre_classifier", {})).eval()
+    try:  # a wrong key or value fails here, by name, before anything is timed
+        with_overrides(copy.deepcopy(model), args.set)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     with PhyreWorker() as w:
         cache = action_cache(w)[: args.candidates]
         for task in args.tasks.split(","):
-            score_one_task(w, model, clf, task, cache, alternatives, args.project)
+            score_one_task(w, model, clf, task, cache, alternatives, args.project, args.set)
 
 
-def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=(), project: bool = False) -> None:
+def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=(), project: bool = False,
+                   overrides: list[str] = ()) -> None:
     """Every stage of scoring the candidates of one task (as ``nff phyre plan`` does) against the real
-    simulator's ``simulate_action`` with images for the same candidates."""
+    simulator's ``simulate_action`` with images for the same candidates; then the NFF rollout under each
+    test-time change asked for (``alternatives`` integrators, ``project``, ``overrides``)."""
     K = len(cache)
     handle, _, _ = w.init([task])
     t0 = time.perf_counter()
@@ -135,6 +147,15 @@ def score_one_task(w, model, clf, task: str, cache: np.ndarray, alternatives=(),
         on, off = times[True], times[False]
         print(f"  NFF rollout with the projection {per(on):6.2f} ms / candidate, without {per(off):6.2f}: "
               f"{on / off:.2f}x; with it {on / t_sim:.1f}x the simulator")
+    if overrides:  # the same weights and candidates, as trained and changed (a copy), best of two each
+        times, com = [], []
+        for m in (model, with_overrides(copy.deepcopy(model), list(overrides))):
+            times.append(best_of(lambda: com.append(
+                predict_states(m, st, bank, 17, batch=500, allow_nonfinite=True)["com"]), 2))  # noqa: B023
+        moved = np.nanmean(np.linalg.norm(com[-1] - com[0], axis=-1)[:, -1][is_movable(st["color"])])
+        print(f"  NFF rollout with {' '.join(overrides)}: {per(times[1]):6.2f} ms / candidate, as trained "
+              f"{per(times[0]):6.2f}: {times[1] / times[0]:.2f}x; {times[1] / t_sim:.1f}x the simulator; "
+              f"final centres of movable objects moved {moved:.1f} px on average")
 
 
 if __name__ == "__main__":
