@@ -77,8 +77,8 @@ def main() -> None:
     clf = (load_model(args.classifier) if args.classifier else create_model("phyre_classifier", {})).eval()
     try:  # a wrong key or value fails here, by name, before anything is timed
         with_overrides(copy.deepcopy(model), args.set)
-    except ValueError as e:
-        raise SystemExit(str(e)) from None
+    except (KeyError, ValueError) as e:
+        raise SystemExit(f"--set: {e.args[0]}") from None
     with PhyreWorker() as w:
         cache = action_cache(w)[: args.candidates]
         for task in args.tasks.split(","):
