@@ -194,7 +194,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                              ("stride", "simulator steps (1/60 s) between the training rollouts' frames "
                                         "(default 6: 0.1 s, the shipped recipe's; 60 = 1 s for models/phyre/config_sparse.json)"),
                              ("plan_tasks_per_template", "test tasks per test template (default 0 = all)"),
-                             ("workers", "simulator processes of the generate stage (default 2)")):
+                             ("workers", "simulator processes of the generate stage (default 2)"),
+                             ("jobs", "processes a fold runs side by side (default 1; 2 on a 2-core machine: "
+                                      "both trainings at once, the plan in 2 task shards, one thread each)")):
         bm.add_argument("--" + field.replace("_", "-"), dest=field, type=int, default=getattr(defaults, field), help=help_text)
     add_device_option(bm, "training and planning")
     bm.add_argument("--nff-config", dest="nff_config", default=defaults.nff_config,

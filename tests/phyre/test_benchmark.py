@@ -5,11 +5,11 @@ import shutil
 import pytest
 
 from nff_vision.cli.main import main
-from nff_vision.domains.phyre.benchmark import STAGES, data_digest, parse_folds
+from nff_vision.domains.phyre.benchmark import STAGES, checked, data_digest, fold_hours, parse_folds, run_together
 
 TINY = ["--folds", "1", "--templates", "2", "--tasks-per-template", "2", "--actions-per-task", "4",
         "--max-scan", "600", "--workers", "1", "--nff-set", "train.epochs=1", "--classifier-set", "train.epochs=1",
-        "--candidates", "20", "--plan-tasks-per-template", "1"]
+        "--candidates", "20", "--plan-tasks-per-template", "1", "--jobs", "2"]
 
 
 @pytest.mark.slow
@@ -21,6 +21,12 @@ def test_a_fold_runs_every_stage_records_its_cost_and_resumes_without_redoing_an
     assert set(stages) == set(STAGES)
     assert all(s["wall_s"] > 0 and s["peak_gib"] > 0.05 for s in stages.values())
     assert stages["plan"]["command"].startswith("nff phyre plan --setup ball_cross_template --fold 1 --candidates 20")
+    # --jobs 2: the two trainings ran side by side, the plan in two task shards merged into one plan.json
+    assert stages["train"]["started"] < stages["train-classifier"]["ended"]
+    assert stages["train-classifier"]["started"] < stages["train"]["ended"]
+    assert stages["plan"]["shards"] == 2 and all((out / "fold1" / f"plan_{i}.log").stat().st_size for i in (0, 1))
+    walls = sum(s["wall_s"] for s in stages.values()) / 3600
+    assert fold_hours(stages) < walls - 0.5 * min(stages["train"]["wall_s"], stages["train-classifier"]["wall_s"]) / 3600
     res = json.loads((tmp_path / "b.json").read_text())
     fold = res["folds"]["1"]
     assert fold["tasks"] == 5 and 0 <= fold["rankings"]["analytic"]["auccess"] <= 100  # one task per test template
@@ -72,3 +78,20 @@ def test_the_generate_stage_records_frames_at_the_recipes_stride(tmp_path):
     assert gen[gen.index("--stride") + 1] == "60"
     gen = commands(BenchmarkConfig(), 1, tmp_path)["generate"]
     assert gen[gen.index("--stride") + 1] == "6"  # the shipped recipe's frames, 0.1 s apart
+
+
+def test_a_folds_hours_count_stages_that_ran_side_by_side_once():
+    stages = {"generate": {"wall_s": 600.0, "started": 0.0, "ended": 600.0},
+              "train": {"wall_s": 3000.0, "started": 600.0, "ended": 3600.0},
+              "train-classifier": {"wall_s": 1800.0, "started": 600.0, "ended": 2400.0},  # beside the training
+              "plan": {"wall_s": 1800.0},  # an older record: its wall time only
+              "regenerated": [{"wall_s": 600.0, "started": 9000.0, "ended": 9600.0}]}
+    assert fold_hours(stages) == pytest.approx((600 + 3000 + 1800 + 600) / 3600)
+
+
+def test_stages_side_by_side_all_finish_and_a_failed_one_is_named_with_its_log(tmp_path):
+    res = run_together([(["show", "--help"], tmp_path / "ok.log"), (["show"], tmp_path / "bad.log")], threads=1)
+    assert [r["exit"] for r in res] == [0, 2] and "--out" in (tmp_path / "ok.log").read_text()
+    with pytest.raises(RuntimeError, match="stage `nff phyre show` failed .exit 2.; the end of .*bad.log"):
+        checked(res)
+    assert checked(res[:1])[0].keys() == {"command", "wall_s", "peak_gib", "started", "ended"}

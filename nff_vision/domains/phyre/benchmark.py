@@ -1,7 +1,7 @@
 """PHYRE on the standard protocol: every fold of a setup, from one resumable command (``nff phyre benchmark``).
 
-Each fold runs four stages, each one ``nff phyre`` verb in its own process (its command, wall time and the
-peak memory of its main process are recorded):
+Each fold runs four stages, each one ``nff phyre`` verb in its own process (its command, wall time, the
+peak memory of its main process and when it ran are recorded):
 
 1. ``generate``: the fold's training rollouts from the real simulator (train + dev tasks);
 2. ``train``: the vision NFF with the recipe of record (``models/phyre/config.json``);
@@ -11,7 +11,10 @@ peak memory of its main process are recorded):
 Layout of ``out``: ``benchmark.json`` (the config, which a resumed run must repeat), and per fold
 ``fold<F>/{data, nff, classifier, plan}`` plus ``fold<F>/stages.json`` (a stage is skipped once recorded
 done). A stage killed midway is simply run again: every verb resumes by itself. Folds shard over processes
-or machines (``shard = (i, n)``: folds ``i::n``); ``merge`` reads every fold's ``plan.json``.
+or machines (``shard = (i, n)``: folds ``i::n``); ``merge`` reads every fold's ``plan.json``. Within a fold,
+``jobs = 2`` runs the two trainings side by side and the plan in two task shards (each process on its share of
+the cores), which is how a fold fits a 2-core machine's budget; a fold's wall time is the union of the times its
+stages ran.
 
 Everything but ``data`` is small, so ``out`` can live in a git checkout and be committed as the run goes (each
 fold holds a ``.gitignore`` of ``data/``): a fresh checkout then resumes where the commit left off. The
@@ -34,6 +37,7 @@ from ...io import read_json, write_json
 
 ROOT = Path(__file__).resolve().parents[3]
 STAGES = ("generate", "train", "train-classifier", "plan")
+TOGETHER = (("generate",), ("train", "train-classifier"), ("plan",))  # stages that may run side by side
 NEEDS_DATA = ("train", "train-classifier")
 SETUPS = ("ball_cross_template", "ball_within_template")
 
@@ -57,6 +61,7 @@ class BenchmarkConfig:
     candidates: int = 1000
     plan_tasks_per_template: int = 0  # 0 = every test task of the fold
     workers: int = 2  # simulator processes of the generate stage
+    jobs: int = 1  # processes a fold runs side by side: both trainings at once, the plan in this many task shards
     device: str = "cpu"  # torch device of training and planning (cpu or cuda)
 
     def __post_init__(self) -> None:
@@ -66,9 +71,11 @@ class BenchmarkConfig:
         bad = [f for f in self.folds if not 0 <= f <= 9]
         if bad or not self.folds:
             raise ValueError(f"--folds: phyre has folds 0-9, got {list(self.folds) or 'none'}")
+        if self.jobs < 1:
+            raise ValueError(f"--jobs {self.jobs}: at least 1 process")
 
 
-RESOURCES = ("workers", "device")  # how a fold is computed, not what: a resumed benchmark may change them
+RESOURCES = ("workers", "device", "jobs")  # how a fold is computed, not what: a resumed benchmark may change them
 
 
 def parse_folds(spec: str) -> tuple[int, ...]:
@@ -110,18 +117,67 @@ def commands(cfg: BenchmarkConfig, fold: int, d: Path) -> dict[str, list[str]]:
 
 
 def run_stage(args: list[str], log: Path) -> dict:
-    """``python -m nff_vision phyre <args>`` with its output in ``log``; its wall time and the peak resident
-    memory of its main process (GiB; the phyre simulator processes it starts are not counted)."""
-    t0 = time.perf_counter()
-    with open(log, "a") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "nff_vision", "phyre", *args], stdout=f, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(proc.pid, 0)
-    code = os.waitstatus_to_exitcode(status)
-    if code != 0:
-        tail = log.read_text()[-1500:]
-        raise RuntimeError(f"stage `nff phyre {' '.join(args)}` failed (exit {code}); the end of {log}:\n{tail}")
-    return {"command": "nff phyre " + " ".join(args), "wall_s": time.perf_counter() - t0,
-            "peak_gib": usage.ru_maxrss / 2**20}
+    """``python -m nff_vision phyre <args>`` with its output in ``log``; its record (``run_together``)."""
+    return checked(run_together([(args, log)]))[0]
+
+
+def run_together(stages: list[tuple[list[str], Path]], threads: int = 0) -> list[dict]:
+    """Each ``(args, log)`` as ``python -m nff_vision phyre <args>`` in its own process, all side by side (each on
+    ``threads`` torch threads; 0 = the environment's), output in ``log``; waits for all. Per stage: its command,
+    wall time, the peak resident memory of its main process (GiB; the phyre simulator processes it starts are
+    not counted), when it ran (``started`` / ``ended``, Unix time) and its ``exit`` status (see ``checked``)."""
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads)) if threads else None
+    running = []
+    for args, log in stages:
+        f = open(log, "a")
+        proc = subprocess.Popen([sys.executable, "-m", "nff_vision", "phyre", *args], stdout=f,
+                                stderr=subprocess.STDOUT, env=env)
+        running.append((args, log, f, proc, time.time(), time.perf_counter()))
+    done: dict[int, dict] = {}
+    while len(done) < len(running):
+        for k, (args, log, f, proc, started, t0) in enumerate(running):
+            pid, status, usage = (0, 0, None) if k in done else os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                f.close()
+                done[k] = {"command": "nff phyre " + " ".join(args), "wall_s": time.perf_counter() - t0,
+                           "peak_gib": usage.ru_maxrss / 2**20, "started": started, "ended": time.time(),
+                           "exit": os.waitstatus_to_exitcode(status), "log": str(log)}
+        if len(done) < len(running):
+            time.sleep(0.2)
+    return [done[k] for k in range(len(running))]
+
+
+def checked(records: list[dict]) -> list[dict]:
+    """``records`` without their ``exit`` and ``log``; the first that failed raises, with the end of its log."""
+    for r in records:
+        if r.get("exit", 0) != 0:
+            tail = Path(r["log"]).read_text()[-1500:]
+            raise RuntimeError(f"stage `{r['command']}` failed (exit {r['exit']}); the end of {r['log']}:\n{tail}")
+    return [{k: v for k, v in r.items() if k not in ("exit", "log")} for r in records]
+
+
+def plan_sharded(args: list[str], d: Path, jobs: int, threads: int) -> dict:
+    """The plan stage as ``jobs`` task shards side by side, then merged into ``plan.json``; one record for the
+    stage (its unsharded command, the time from the first shard's start to the merge's end, the shards' peak)."""
+    k = args.index("--json")
+    shards = [(args[:k] + args[k + 2:] + ["--shard", f"{i}/{jobs}"], d / f"plan_{i}.log") for i in range(jobs)]
+    runs = checked(run_together(shards, threads))
+    merged = run_stage(["plan", "--out", str(d / "plan"), "--merge", "--json", str(d / "plan.json")], d / "plan.log")
+    started = min(r["started"] for r in runs)
+    return {"command": "nff phyre " + " ".join(args), "shards": jobs, "wall_s": merged["ended"] - started,
+            "peak_gib": max(r["peak_gib"] for r in runs), "started": started, "ended": merged["ended"]}
+
+
+def fold_hours(stages: dict) -> float:
+    """The hours a fold's stages (and any regenerated data) ran, time that two of them ran side by side
+    counted once: the union of their ``started``-``ended`` intervals (a record without them adds its wall time)."""
+    records = [r for r in stages.values() if isinstance(r, dict)] + list(stages.get("regenerated", []))
+    spans = sorted((r["started"], r["ended"]) for r in records if "started" in r)
+    total, end = sum(r["wall_s"] for r in records if "started" not in r), float("-inf")
+    for a, b in spans:
+        total += max(0.0, b - max(a, end))
+        end = max(end, b)
+    return total / 3600
 
 
 def run(out: str | os.PathLike, cfg: BenchmarkConfig, shard: tuple[int, int] = (0, 1),
@@ -137,31 +193,50 @@ def run(out: str | os.PathLike, cfg: BenchmarkConfig, shard: tuple[int, int] = (
     write_json(meta, wanted)
     i, n = shard
     for fold in cfg.folds[i::n]:
-        d = out / f"fold{fold}"
-        d.mkdir(exist_ok=True)
-        if not (d / ".gitignore").exists():
-            (d / ".gitignore").write_text("data/\n")
-        record_path = d / "stages.json"
-        record = read_json(record_path) if record_path.exists() else {}
-        cmds = commands(cfg, fold, d)
-        for k, (stage, args) in enumerate(cmds.items()):
-            tag = f"[{cfg.setup} fold {fold}] {k + 1}/{len(STAGES)} {stage}"
-            if stage in record:
-                say(f"{tag}: done before")
-                continue
-            if stage in NEEDS_DATA and "generate" in record and not data_complete(d / "data"):
-                say(f"{tag}: the fold's data is missing, generating it again: nff phyre {' '.join(cmds['generate'])}")
-                again = run_stage(cmds["generate"], d / "generate.log")
-                check_digest(d / "data", record["generate"].get("digest"))
-                record.setdefault("regenerated", []).append(again)
-                write_json(record_path, record)
-            say(f"{tag}: nff phyre {' '.join(args)}")
-            record[stage] = run_stage(args, d / f"{stage}.log")
-            if stage == "generate":
-                record[stage]["digest"] = data_digest(d / "data")
+        run_fold(cfg, fold, out / f"fold{fold}", say)
+
+
+def run_fold(cfg: BenchmarkConfig, fold: int, d: Path, say: Callable[[str], None]) -> None:
+    """Every stage of one fold not recorded done in ``d/stages.json``, the ``TOGETHER`` groups side by side
+    when ``cfg.jobs > 1``."""
+    d.mkdir(exist_ok=True)
+    if not (d / ".gitignore").exists():
+        (d / ".gitignore").write_text("data/\n")
+    record_path = d / "stages.json"
+    record = read_json(record_path) if record_path.exists() else {}
+    cmds = commands(cfg, fold, d)
+    threads = max(1, (os.cpu_count() or 1) // cfg.jobs) if cfg.jobs > 1 else 0
+    tag = lambda stage: f"[{cfg.setup} fold {fold}] {STAGES.index(stage) + 1}/{len(STAGES)} {stage}"  # noqa: E731
+    for group in TOGETHER:
+        todo = [s for s in group if s not in record]
+        for stage in group:
+            if stage not in todo:
+                say(f"{tag(stage)}: done before")
+        if not todo:
+            continue
+        if any(s in NEEDS_DATA for s in todo) and "generate" in record and not data_complete(d / "data"):
+            say(f"{tag(todo[0])}: the fold's data is missing, generating it again: nff phyre {' '.join(cmds['generate'])}")
+            again = run_stage(cmds["generate"], d / "generate.log")
+            check_digest(d / "data", record["generate"].get("digest"))
+            record.setdefault("regenerated", []).append(again)
             write_json(record_path, record)
-            say(f"[{cfg.setup} fold {fold}] {stage} done in {record[stage]['wall_s'] / 60:.1f} min, "
-                f"peak {record[stage]['peak_gib']:.2f} GiB")
+        for batch in [todo] if cfg.jobs > 1 else [[stage] for stage in todo]:  # side by side, or in turn
+            for stage in batch:
+                shards = f" (in {cfg.jobs} task shards)" if stage == "plan" and cfg.jobs > 1 else ""
+                say(f"{tag(stage)}: nff phyre {' '.join(cmds[stage])}{shards}")
+            if batch == ["plan"] and cfg.jobs > 1:
+                results = [plan_sharded(cmds["plan"], d, cfg.jobs, threads)]
+            else:
+                results = run_together([(cmds[stage], d / f"{stage}.log") for stage in batch], threads)
+            for stage, res in zip(batch, results):  # what finished is recorded before a failure is raised
+                if res.get("exit", 0) == 0:
+                    record[stage] = {k: v for k, v in res.items() if k not in ("exit", "log")}
+                    if stage == "generate":
+                        record[stage]["digest"] = data_digest(d / "data")
+                    say(f"[{cfg.setup} fold {fold}] {stage} done in {res['wall_s'] / 60:.1f} min, "
+                        f"peak {res['peak_gib']:.2f} GiB")
+            write_json(record_path, record)
+            checked(results)
 
 
 def data_digest(data: Path) -> str:
@@ -222,8 +297,8 @@ def table(res: dict, ranking: str = "analytic") -> list[str]:
     pub = PUBLISHED[setup]
     kind = "cross" if "cross" in setup else "within"
     lines = [f"| setup | fold | tasks | AUCCESS ({ranking}) | phyre.Evaluator | random | solved at 1 / 100 (%) | "
-             "stages, min (generate / train / classifier / plan) | peak GiB | " + " | ".join(pub) + " |",
-             "| --- " * (9 + len(pub)) + "|"]
+             "stages, min (generate / train / classifier / plan) | fold, h | peak GiB | " + " | ".join(pub) + " |",
+             "| --- " * (10 + len(pub)) + "|"]
     ours = []
     for fold, r in sorted(res["folds"].items(), key=lambda kv: int(kv[0])):
         rk, rnd = r["rankings"][ranking], r["rankings"].get("random", {})
@@ -234,11 +309,11 @@ def table(res: dict, ranking: str = "analytic") -> list[str]:
         others = " | ".join("—" if v[int(fold)] is None else f"{v[int(fold)]:.2f}" for v in pub.values())
         lines.append(f"| {kind} | {fold} | {r['tasks']} | {rk['auccess']:.2f} | {rk.get('auccess_phyre', float('nan')):.2f} | "
                      f"{rnd.get('auccess', float('nan')):.2f} | {rk['solved_at_1']:.0f} / {rk['solved_at_100']:.0f} | "
-                     f"{mins} | {peak:.2f} | {others} |")
+                     f"{mins} | {fold_hours(st):.2f} | {peak:.2f} | {others} |")
     if ours:
         done = [int(f) for f in res["folds"]]
         pub_mean = " | ".join(_mean_std([v[f] for f in done]) for v in pub.values())
-        lines.append(f"| {kind} | mean ± std over {len(ours)} | | {np.mean(ours):.2f} ± {np.std(ours):.2f} | | | | | | "
+        lines.append(f"| {kind} | mean ± std over {len(ours)} | | {np.mean(ours):.2f} ± {np.std(ours):.2f} | | | | | | | "
                      f"{pub_mean} |")
     lines.append("")
     lines.append(f"{cfg['candidates']} candidates per task (the first of phyre's 100k action cache); "
