@@ -1,5 +1,6 @@
 """The impulse solver on hand-made scenes (gravity and the solver alone, the network silent): a bar dropped flat
-onto a static bar at several speeds, with and without speculative contacts and the contact manifold
+onto a static bar at several speeds, and a short bar set down on a static support 8 px or 3 px thick (phyre's
+thin lines: the V of 00010, a jar's walls), with and without speculative contacts and the contact manifold
 (``PhyreNFFConfig.speculative_margin``, ``impulse_manifold``). Writes the block ``phyre-rigid-contact``.
 
     .venv/bin/python scripts/studies/phyre_rigid_contact.py
@@ -36,6 +37,23 @@ def drop(speed: float, cfg: dict) -> tuple[float, float]:
     return float(q[0, -1, 1, 1]) * SCENE, float((q[0, :, 1, 2] / extent).abs().max()) * 57.2958
 
 
+SUPPORTS = {"bar": 8.0, "line": 3.0}  # scenes' static supports and their thickness (px)
+
+
+def set_down(support: str, speed: float, cfg: dict) -> tuple[float, float]:
+    """Height (px) above ``support``'s centre of a short bar (60 × 8 px) set down on it (0.5 px above its
+    surface, falling at ``speed``), after 3 s, and the lowest over those 3 s."""
+    top = BAR_Y + SUPPORTS[support] / 2 + 4 + 0.5
+    model, q0, ctx = scene([(support, BLACK, 128.0, BAR_Y), ("short bar", GRAY, 128.0, top)], project=False,
+                           contact_solver="impulse", **cfg)
+    qd0 = torch.zeros_like(q0)
+    qd0[0, 1, 1] = -speed / SCENE
+    with torch.no_grad():
+        q, _ = silent(model).rollout(q0, qd0, ctx, torch.linspace(0, 3, 61))
+    y = q[0, :, 1, 1] * SCENE - BAR_Y
+    return float(y[-1]), float(y.min())
+
+
 def main() -> None:
     configure()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -49,6 +67,15 @@ def main() -> None:
         for v in SPEEDS:
             y, turn = drop(v, cfg)
             lines.append(f"| {name} | {v:g} | {y:.1f} | {turn:.1f} |")
+    lines += ["", "A short bar (60 × 8 px) set down on a static support, at rest or falling at 100 px/s; resting on top its "
+              "centre is 8 px (on the bar) or 5.5 px (on the line) above the support's centre, and below the "
+              "support's centre it has passed through:", "",
+              "| solver | support | speed (px/s) | height after 3 s (px) | lowest (px) |", "| --- | --- | --- | --- | --- |"]
+    for name, cfg in SOLVERS.items():
+        for support, thickness in SUPPORTS.items():
+            for v in (0.0, 100.0):
+                y, low = set_down(support, v, cfg)
+                lines.append(f"| {name} | {support} ({thickness:g} px) | {v:g} | {y:.1f} | {low:.1f} |")
     block = "\n".join(lines)
     print(block)
     if a.results:

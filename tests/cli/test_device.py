@@ -63,7 +63,7 @@ def test_phyre_rollouts_and_the_classifier_on_cuda_agree_with_the_cpu():
     from nff_vision.domains.phyre.api import predict_states
     from nff_vision.domains.phyre.states import SCENE, BankBuilder
 
-    from ..phyre.scenes import BLACK, GRAY, bar, disc
+    from nff_vision.domains.phyre.scenes import BLACK, GRAY, bar, disc
 
     bank = BankBuilder()
     ids = np.array([[bar(bank), disc(bank, 10.0), disc(bank, 20.0)]] * 2)  # a ball falls onto a fixed bar

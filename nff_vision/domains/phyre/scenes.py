@@ -18,19 +18,24 @@ def disc(builder: BankBuilder, r: float) -> int:
     return builder.add(("ball", r), mask, np.array([128.0, 128.0]), r)
 
 
-def bar(builder: BankBuilder) -> int:
-    shapes = ObjectShapes(np.array([(-60, -4), (60, -4), (60, 4), (-60, 4)], float), np.array([0, 4]),
+def bar(builder: BankBuilder, length: float = 120.0, thickness: float = 8.0, y: float = BAR_Y) -> int:
+    """A level bar ``length`` × ``thickness`` px centred at (128, ``y``) px in the bank."""
+    half = np.array([length, thickness]) / 2
+    shapes = ObjectShapes(np.array([(-1, -1), (1, -1), (1, 1), (-1, 1)], float) * half, np.array([0, 4]),
                           np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    mask = rasterize(shapes, np.array([[[128.0, BAR_Y, 0.0]]]))[0, 0]
+    mask = rasterize(shapes, np.array([[[128.0, y, 0.0]]]))[0, 0]
     rows, cols = np.nonzero(mask)
-    return builder.add(("bar",), mask, np.array([cols.mean() + 0.5, rows.mean() + 0.5]))
+    key = ("bar",) if (length, thickness) == (120.0, 8.0) else ("bar", length, thickness)
+    return builder.add(key, mask, np.array([cols.mean() + 0.5, rows.mean() + 0.5]))
 
 
 def scene(objects: list[tuple[int, int, float, float]], project: bool = True, **model_cfg):
     """A model (untrained: its contact forces are ~0.1 scene units / s², far below gravity) over objects
-    ``(bank id, colour, x px, y px)``, its context and ``q0`` [1, N, 3]; ``model_cfg`` adds to its config."""
+    ``(kind, colour, x px, y px)`` (kind: "bar" 120 × 8 px, "short bar" 60 × 8, "line" 200 × 3, or a disc's
+    radius 10.0 or 20.0), its context and ``q0`` [1, N, 3]; ``model_cfg`` adds to its config."""
     builder = BankBuilder()
-    ids = {"bar": bar(builder), 10.0: disc(builder, 10.0), 20.0: disc(builder, 20.0)}
+    ids = {"bar": bar(builder), 10.0: disc(builder, 10.0), 20.0: disc(builder, 20.0),
+           "short bar": bar(builder, 60.0), "line": bar(builder, 200.0, 3.0)}
     model = create_model("phyre_nff", {"project_contacts": project, "friction": "coulomb", "accel_max": 100.0,
                                        "integrator": {"method": "verlet", "step_size": 0.05}, **model_cfg})
     model.attach(builder.build())
