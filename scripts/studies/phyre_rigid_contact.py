@@ -21,7 +21,10 @@ from nff_vision.runtime import configure
 ROOT = Path(__file__).resolve().parents[2]
 
 SOLVERS = {"contacts once overlapping, one point per pair (every checkpoint before 2026-12-25)": {},
-           "speculative contacts (0.06) and a contact manifold": {"speculative_margin": 0.06, "impulse_manifold": True}}
+           "speculative contacts (0.06) and a contact manifold": {"speculative_margin": 0.06, "impulse_manifold": True},
+           "the same, an SDF at every pixel (sdf_cell 1), 0.25-px slop, 16 iterations":
+               {"speculative_margin": 0.06, "impulse_manifold": True, "sdf_cell": 1, "contact_slop_px": 0.25,
+                "impulse_iterations": 16}}
 SPEEDS = (100.0, 200.0, 300.0, 400.0)  # px/s, dropped from speed / 10 px above (one 0.1-s flight)
 
 
@@ -41,9 +44,9 @@ SUPPORTS = {"bar": 8.0, "line": 3.0}  # scenes' static supports and their thickn
 
 
 def set_down(support: str, speed: float, cfg: dict) -> tuple[float, float]:
-    """Height (px) above ``support``'s centre of a short bar (60 × 8 px) set down on it (0.5 px above its
-    surface, falling at ``speed``), after 3 s, and the lowest over those 3 s."""
-    top = BAR_Y + SUPPORTS[support] / 2 + 4 + 0.5
+    """Height (px) above ``support``'s centre of a short bar (60 × 8 px) falling flat onto it at ``speed`` from
+    one 0.1-s flight above it (0.5 px above at rest), after 3 s, and the lowest over those 3 s."""
+    top = BAR_Y + SUPPORTS[support] / 2 + 4 + 0.5 + speed / 10
     model, q0, ctx = scene([(support, BLACK, 128.0, BAR_Y), ("short bar", GRAY, 128.0, top)], project=False,
                            contact_solver="impulse", **cfg)
     qd0 = torch.zeros_like(q0)
@@ -67,13 +70,14 @@ def main() -> None:
         for v in SPEEDS:
             y, turn = drop(v, cfg)
             lines.append(f"| {name} | {v:g} | {y:.1f} | {turn:.1f} |")
-    lines += ["", "A short bar (60 × 8 px) set down on a static support, at rest or falling at 100 px/s; resting on top its "
+    lines += ["", "A short bar (60 × 8 px) set down on a static support, at rest or falling flat onto it at 100 or 200 px/s "
+              "(from one 0.1-s flight above); resting on top its "
               "centre is 8 px (on the bar) or 5.5 px (on the line) above the support's centre, and below the "
               "support's centre it has passed through:", "",
               "| solver | support | speed (px/s) | height after 3 s (px) | lowest (px) |", "| --- | --- | --- | --- | --- |"]
     for name, cfg in SOLVERS.items():
         for support, thickness in SUPPORTS.items():
-            for v in (0.0, 100.0):
+            for v in (0.0, 100.0, 200.0):
                 y, low = set_down(support, v, cfg)
                 lines.append(f"| {name} | {support} ({thickness:g} px) | {v:g} | {y:.1f} | {low:.1f} |")
     block = "\n".join(lines)

@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from nff_vision.domains.phyre import contact
@@ -36,6 +37,33 @@ def test_mask_sdf_matches_the_brute_force_distance_outside_and_is_negative_insid
     # the gradient points away from the object: one more pixel along it, about one more pixel away
     g = grad.numpy()[far]
     assert np.median(np.linalg.norm(g, axis=1)) > 0.9
+
+
+def test_the_fine_sdf_reads_every_pixel_near_a_mask_and_resolves_a_line_thinner_than_a_coarse_cell():
+    mask = jar_like_mask()
+    mask[40:43, 20:236] = True  # and a 3-px line, phyre's thinnest static objects
+    bank, com, rows, cols = _bank_with(mask)
+    pix = np.stack([cols + 0.5, rows + 0.5], 1)
+    pts = np.random.default_rng(1).uniform([10, 30], [246, 200], (3000, 2))
+    ids = torch.ones(len(pts), dtype=torch.long)
+    p = torch.tensor((pts - com) / 256, dtype=torch.float32)
+    fine, grad = (t.numpy() for t in contact.fine_grid_sdf(bank.fine, ids, p))
+    coarse = contact.grid_sdf(bank.sdf, ids, p)[0].numpy()
+    true = np.sqrt(((pts[:, None] - pix[None]) ** 2).sum(-1)).min(1) - 0.5
+    near = (true > 1) & (true < contact.FINE_PAD)  # (within a pixel the surface is a square's, not a disc's)
+    err = np.abs(fine[near] * 256 - true[near])
+    assert err.mean() < 0.05 and err.max() < 0.5  # bilinear between the mask's own pixel centres (corners)
+    assert np.abs(coarse[near] * 256 - true[near]).mean() > 0.2  # the coarse grid: 4-px cells on a rounded canvas
+    assert np.median(np.linalg.norm(grad[near], axis=1)) > 0.9
+    # inside the line, 1 px below its top: the fine SDF reads about -1 px; the coarse grid misses the overlap
+    probe = torch.tensor([[(x - com[0]) / 256, (42.0 - com[1]) / 256] for x in range(40, 220, 7)], dtype=torch.float32)
+    one = torch.ones(len(probe), dtype=torch.long)
+    assert (contact.fine_grid_sdf(bank.fine, one, probe)[0].numpy() * 256 < -0.5).all()
+    assert (contact.grid_sdf(bank.sdf, one, probe)[0].numpy() * 256 > -0.5).mean() > 0.5
+    # far from the mask (off its box), the distance to the box still grows
+    far = torch.tensor([[0.0, 0.9], [0.0, 0.95]])
+    v = contact.fine_grid_sdf(bank.fine, torch.ones(2, dtype=torch.long), far)[0]
+    assert float(v[1] - v[0]) * 256 == pytest.approx(0.05 * 256, abs=0.5)
 
 
 def test_a_diverged_nan_point_reads_the_sdf_without_changing_the_finite_ones():

@@ -95,6 +95,10 @@ def test_the_solver_is_checked_by_name():
         PhyreNFFConfig(contact_solver="impulse", impulse_restitution=1.5)
     with pytest.raises(ValueError, match="learn_impulse"):
         PhyreNFFConfig(learn_impulse=True)
+    with pytest.raises(ValueError, match="sdf_cell must be 4 .the coarse grid. or 1"):
+        PhyreNFFConfig(sdf_cell=2)
+    with pytest.raises(ValueError, match="contact_slop_px must be >= 0 px, got -1"):
+        PhyreNFFConfig(contact_slop_px=-1.0)
 
 
 def heights(objects, qd0, **cfg):
@@ -136,3 +140,23 @@ def test_a_bar_sliding_on_another_stops_after_coulombs_distance():
     g = -float(model.force.gravity) * SCENE
     assert float(x[-1] - x[0]) == pytest.approx(30.0 ** 2 / (2 * 0.6 * g), abs=3.0)
     assert float(x[-1] - x[-5]) == pytest.approx(0.0, abs=0.1)  # at rest over the last 0.4 s
+
+
+@pytest.mark.parametrize("speed", [0.0, 200.0])
+def test_a_bar_on_a_three_pixel_line_rests_on_it_with_the_fine_sdf_and_sinks_through_with_the_coarse_one(speed):
+    """phyre's thinnest static objects are 3-px lines. The coarse SDF (4-px cells) reads a bar's overlap with
+    one about a pixel too shallow, within the slop, and the bar sinks past the line's middle, where the normal
+    is lost; read at every pixel (``sdf_cell=1``) with a 0.25-px slop, the bar rests on top (5.5 px above the
+    line's centre), also landing at 200 px/s."""
+    height = {}
+    for name, cfg in {"fine": {"sdf_cell": 1, "contact_slop_px": 0.25, "impulse_iterations": 16}, "coarse": {}}.items():
+        model, q0, ctx = scene([("line", BLACK, 128.0, BAR_Y), ("short bar", GRAY, 128.0, BAR_Y + 6.0 + speed / 10)],
+                               project=False, contact_solver="impulse", speculative_margin=0.06, impulse_manifold=True,
+                               **cfg)
+        qd0 = torch.zeros_like(q0)
+        qd0[0, 1, 1] = -speed / SCENE
+        with torch.no_grad():
+            q, _ = silent(model).rollout(q0, qd0, ctx, torch.linspace(0, 3, 61))
+        height[name] = float(q[0, -1, 1, 1]) * SCENE - BAR_Y
+    assert height["fine"] == pytest.approx(5.5, abs=1.0)
+    assert height["coarse"] < 1.5  # at least 4 px into a 3-px line: through its middle

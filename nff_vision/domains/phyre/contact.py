@@ -5,6 +5,8 @@ from a pooled mask embedding where a bar's surface is, every canonical mask (see
 
 - a signed distance field (SDF) on a coarse grid over its 512 × 512 canvas (``CELL`` px per cell, negative
   inside), in its own body frame; discs use the exact formula instead, with no grid;
+- the same at every pixel of a box around the mask (``fine_sdf``, ``FineGrids``): phyre's thin lines (3 px)
+  are thinner than a coarse cell, which reads their overlap about a pixel too shallow;
 - ``K`` boundary samples (farthest-point sampled outline pixels, body frame), or, for a disc, its centre
   with a pad of its radius.
 
@@ -14,6 +16,8 @@ quantities a contact force depends on. The scene's four walls are sources too (p
 does not draw them).
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -25,6 +29,7 @@ GRID = CANVAS // CELL  # 128 cells a side
 K_POINTS = 12
 SCENE = 256.0
 N_WALLS = 4  # bottom, top, left, right
+FINE_PAD = 24  # px around a mask that its fine SDF covers, beyond every contact margin (15 px)
 
 
 def mask_sdf(canvas: np.ndarray) -> np.ndarray:
@@ -35,6 +40,59 @@ def mask_sdf(canvas: np.ndarray) -> np.ndarray:
     sdf = np.where(canvas, 0.5 - inside, outside - 0.5)
     c = CELL // 2
     return (sdf[c::CELL, c::CELL] / SCENE).astype(np.float16)
+
+
+def fine_sdf(mask: np.ndarray, com_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``[h, w]`` float16 signed distance (scene units) at every pixel centre of the box around a ``[256, 256]``
+    mask's pixels, ``FINE_PAD`` px wider on every side, on the mask's own pixel grid (no canvas rounding), and
+    the body-frame position (px) of the box's first pixel centre, relative to the centre of mass ``com_px``."""
+    rows, cols = np.nonzero(mask)
+    r0, c0 = int(rows.min()) - FINE_PAD, int(cols.min()) - FINE_PAD
+    box = np.zeros((int(rows.max()) - r0 + FINE_PAD + 1, int(cols.max()) - c0 + FINE_PAD + 1), bool)
+    box[rows - r0, cols - c0] = True
+    sdf = np.where(box, 0.5 - ndimage.distance_transform_edt(box), ndimage.distance_transform_edt(~box) - 0.5)
+    origin = np.array([c0 + 0.5 - com_px[0], r0 + 0.5 - com_px[1]], np.float32)
+    return (sdf / SCENE).astype(np.float16), origin
+
+
+class FineGrids(NamedTuple):
+    """Every mask's ``fine_sdf``, packed: ``values`` ``[S]`` float16; per grid ``meta`` ``[G, 3]`` (offset into
+    ``values``, height, width) and ``origin`` ``[G, 2]`` (px, body frame: the first pixel centre's x, y)."""
+
+    values: torch.Tensor
+    meta: torch.Tensor
+    origin: torch.Tensor
+
+
+def fine_grid_sdf(grids: FineGrids, grid_id: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """As ``grid_sdf``, from the fine grids: bilinear between pixel centres; a point off its grid's box reads
+    the box's edge plus its distance to the box (it is then farther than ``FINE_PAD`` px from the mask)."""
+    off, h, w = grids.meta.to(p.device)[grid_id].unbind(-1)
+    origin = grids.origin.to(p.device)[grid_id]
+    x = torch.nan_to_num(p[..., 0] * SCENE - origin[..., 0], nan=0.0)  # continuous column in the box
+    y = torch.nan_to_num(p[..., 1] * SCENE - origin[..., 1], nan=0.0)
+    xc = torch.minimum(x.clamp(min=0), (w - 1).to(x.dtype) - 1e-4)
+    yc = torch.minimum(y.clamp(min=0), (h - 1).to(y.dtype) - 1e-4)
+    x0, y0 = xc.floor().long(), yc.floor().long()
+    fx, fy = xc - x0, yc - y0
+    flat = grids.values.to(p.device)
+
+    def at(dy: int, dx: int) -> torch.Tensor:
+        return flat[off + (y0 + dy) * w + (x0 + dx)].float()
+
+    a, b_, c, d = at(0, 0), at(0, 1), at(1, 0), at(1, 1)
+    value = (1 - fy) * ((1 - fx) * a + fx * b_) + fy * ((1 - fx) * c + fx * d)
+    gx = ((1 - fy) * (b_ - a) + fy * (d - c)) * SCENE
+    gy = ((1 - fx) * (c - a) + fx * (d - b_)) * SCENE
+    beyond = torch.stack([x - xc, y - yc], -1)  # px off the box
+    dist = beyond.norm(dim=-1)
+    grad = torch.where((dist > 1e-3)[..., None], beyond / dist.clamp(min=1e-3)[..., None], torch.stack([gx, gy], -1))
+    return value + dist / SCENE, grad
+
+
+def sdf_at(sdf: torch.Tensor | FineGrids, grid_id: torch.Tensor, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``grid_sdf`` of the coarse grids ``[G, GRID, GRID]`` or ``fine_grid_sdf`` of ``FineGrids``."""
+    return fine_grid_sdf(sdf, grid_id, p) if isinstance(sdf, FineGrids) else grid_sdf(sdf, grid_id, p)
 
 
 def boundary_points(rows: np.ndarray, cols: np.ndarray, com_px: np.ndarray, mask_shape: tuple[int, int],
@@ -88,13 +146,13 @@ def grid_sdf(sdf: torch.Tensor, grid_id: torch.Tensor, p: torch.Tensor) -> tuple
 
 def pair_contact(q_pos: torch.Tensor, q_cos: torch.Tensor, q_sin: torch.Tensor, q_points: torch.Tensor,
                  q_pad: torch.Tensor, s_pos: torch.Tensor, s_cos: torch.Tensor, s_sin: torch.Tensor,
-                 s_kind: torch.Tensor, s_radius: torch.Tensor, s_grid: torch.Tensor, sdf: torch.Tensor,
+                 s_kind: torch.Tensor, s_radius: torch.Tensor, s_grid: torch.Tensor, sdf: torch.Tensor | FineGrids,
                  samples: bool = False) -> dict[str, torch.Tensor]:
     """Contact between P query/source pairs (all inputs ``[P, ...]``, world frame, scene units).
 
     Query: centre ``q_pos`` [P, 2], rotation since its canonical pose (cos, sin) [P], body-frame samples
     ``q_points`` [P, K, 2] and pad [P] (a disc is its centre padded by its radius). Source: centre, rotation,
-    ``s_kind`` [P] (0 grid SDF ``sdf[s_grid]``, 1 disc of ``s_radius``, 2-5 bottom/top/left/right wall).
+    ``s_kind`` [P] (0 grid SDF ``sdf[s_grid]``, coarse or ``FineGrids``, 1 disc of ``s_radius``, 2-5 bottom/top/left/right wall).
 
     Returns ``gap`` [P] (negative when overlapping), unit ``normal`` [P, 2] pointing from the source towards
     the query, and ``arm`` [P, 2], the contact point relative to the query's centre. With ``samples``, also
@@ -104,7 +162,7 @@ def pair_contact(q_pos: torch.Tensor, q_cos: torch.Tensor, q_sin: torch.Tensor, 
     world = q_pos[:, None] + rotate(q_points, q_cos[:, None], q_sin[:, None])  # [P, K, 2]
     rel = world - s_pos[:, None]
     local = rotate(rel, s_cos[:, None], -s_sin[:, None])  # source body frame
-    g_val, g_grad = grid_sdf(sdf, s_grid[:, None].expand(local.shape[:2]), local)
+    g_val, g_grad = sdf_at(sdf, s_grid[:, None].expand(local.shape[:2]), local)
     g_grad = rotate(g_grad, s_cos[:, None], s_sin[:, None])  # back to the world frame
     r = rel.norm(dim=-1).clamp(min=1e-6)
     d_val, d_grad = r - s_radius[:, None], rel / r[..., None]

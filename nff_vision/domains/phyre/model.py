@@ -28,7 +28,7 @@ from . import contact
 from .states import MaskBank
 
 N_COLORS = 6  # red, green, blue, purple, gray, black
-PROJECT_SLOP_PX = 1.0  # overlap tolerated by the non-penetration projection (the SDF grid's cells are 4 px)
+PROJECT_SLOP_PX = 1.0  # overlap (px) left alone by the contacts (coarse SDF cells are 4 px): contact_slop_px's default
 N_WALLS = contact.N_WALLS  # bottom, top, left, right
 PAIR_FEATURES = 20  # relative position, contact gap/normal/arm, contact velocity, both orientations
 FRICTION_LAWS = ("free", "coulomb")
@@ -62,7 +62,7 @@ class PhyreNFFConfig:
     # step takes 60, so 100 only removes the runaway contacts that blow up a rollout at a coarse step
     accel_max: float = 0.0
     # non-penetration after every integration step (``PhyreForce.project``): an object sunk deeper than
-    # ``PROJECT_SLOP_PX`` into another or into a wall is moved out along the contact normal and loses its
+    # ``contact_slop_px`` into another or into a wall is moved out along the contact normal and loses its
     # velocity into the contact; False = soft contacts only (every checkpoint before 2026-12-19)
     project_contacts: bool = False
     # Newton's third law between movable objects (the contact forces of a pair equal and opposite, so the
@@ -94,7 +94,7 @@ class PhyreNFFConfig:
     # "off" (every checkpoint before 2026-12-24); "impulse": wherever a movable object's outline is inside
     # another object or a wall, the closing velocity at the contact point is removed by an impulse (and the
     # sliding velocity by a friction impulse up to ``impulse_friction`` times it) and the overlap beyond
-    # ``PROJECT_SLOP_PX`` by a pseudo-impulse, both equal and opposite on the two bodies and acting at the
+    # ``contact_slop_px`` by a pseudo-impulse, both equal and opposite on the two bodies and acting at the
     # contact point, so a load pushes and turns its support and an off-centre body tips, as in a rigid-body
     # engine. The network's forces still act before and during contact (bounce, friction, soft support);
     # ``impulse_restitution`` > 0 adds a bounce to contacts closing faster than 10 px/s
@@ -118,6 +118,14 @@ class PhyreNFFConfig:
     # as a rigid-body engine holds it at both corners; False: one contact per pair, at its deepest sample
     # (every checkpoint before 2026-12-25: a flat face landing flat is hit at one corner and spins)
     impulse_manifold: bool = False
+    # cell of the SDF that gaps to non-disc masks are read from (px): 4, the coarse grid over the whole canvas
+    # (every checkpoint before 2026-12-25), or 1, every pixel around the mask (contact.fine_sdf), which resolves
+    # phyre's 3-px lines (a coarse cell reads their overlap about a pixel too shallow, within the slop)
+    sdf_cell: int = 4
+    # overlap (px) that the projection and the impulse solver's position correction leave alone; 1 px suits
+    # the coarse SDF's error, with the fine one a body resting on a 3-px line settles 1.4 px deep, next to the
+    # line's middle (where the normal is lost), so 0.25 px keeps it near the surface
+    contact_slop_px: float = PROJECT_SLOP_PX
     integrator: IntegratorConfig = dataclasses.field(
         default_factory=lambda: IntegratorConfig(method="euler", step_size=0.025))
 
@@ -145,6 +153,10 @@ class PhyreNFFConfig:
         if self.impulse_manifold and self.contact_solver == "off":
             raise ValueError("impulse_manifold=True gives the contact solver several points per contact; it needs "
                              "contact_solver='impulse'")
+        if self.sdf_cell not in (1, 4):
+            raise ValueError(f"sdf_cell must be 4 (the coarse grid) or 1 (every pixel around a mask), got {self.sdf_cell}")
+        if not self.contact_slop_px >= 0:
+            raise ValueError(f"contact_slop_px must be >= 0 px, got {self.contact_slop_px}")
         if not self.accel_max >= 0:
             raise ValueError(f"accel_max must be >= 0 (0 = unbounded), got {self.accel_max}")
         if not self.contact_margin > 0:  # the pair features are gaps in units of the margin
@@ -299,13 +311,13 @@ class PhyreForce(nn.Module):
     def separate(self, q: torch.Tensor, qd: torch.Tensor, ctx: dict[str, torch.Tensor], g: dict
                  ) -> tuple[torch.Tensor, torch.Tensor]:
         """Non-penetration ``[B, N, 3]`` -> ``[B, N, 3]``: every movable object whose outline lies more than
-        ``PROJECT_SLOP_PX`` inside another object or a wall is moved out along the contact normal by that
+        ``contact_slop_px`` inside another object or a wall is moved out along the contact normal by that
         depth, and its velocity into the contact (relative to the source) is removed. Between two movable
         objects each takes the share of the other's mass (area), so together they resolve the overlap once;
         an object in several overlaps moves by their mean. The network still decides restitution and friction
         before objects meet; this only forbids passing through (a predicted touch is then a real touch)."""
         B, N = q.shape[:2]
-        depth = -g["geo"]["gap"] - PROJECT_SLOP_PX / contact.SCENE
+        depth = -g["geo"]["gap"] - self.cfg.contact_slop_px / contact.SCENE
         pen = depth > 0
         if not bool(pen.any()):
             return q, qd
@@ -363,7 +375,7 @@ class PhyreForce(nn.Module):
         gap_speed = gap.clamp(min=0) / abs(float(h)) if speculative else None
         v, w, _ = impulses.velocity_impulses(c, v, w, restitution, friction, self.cfg.impulse_iterations,
                                              BOUNCE_PX / contact.SCENE, gap_speed)
-        dx, dphi = impulses.position_impulses(c, -gap - PROJECT_SLOP_PX / contact.SCENE)
+        dx, dphi = impulses.position_impulses(c, -gap - self.cfg.contact_slop_px / contact.SCENE)
         qd = torch.cat([v, (w * rho)[:, None]], -1).view(B, N, 3)
         return q + torch.cat([dx, (dphi * rho)[:, None]], -1).view(B, N, 3), qd
 
@@ -508,11 +520,12 @@ class PhyreForce(nn.Module):
         groups = [(radius > 0).nonzero()[:, 0], (radius <= 0).nonzero()[:, 0]]
         K = ctx["points"].shape[2]
         manifold = self.cfg.impulse_manifold
+        sdf = self.bank.fine if self.cfg.sdf_cell == 1 else self.bank.sdf
         parts = []
         for idx, k in zip(groups, (1, K)):
             part = contact.pair_contact(q_pos[idx], q_cos[idx], q_sin[idx], ctx["points"][b[idx], qi[idx], :k],
                                         radius[idx], s_pos[idx], s_cos[idx], s_sin[idx], s_kind[idx],
-                                        s_radius[idx], s_grid[idx], self.bank.sdf, samples=manifold)
+                                        s_radius[idx], s_grid[idx], sdf, samples=manifold)
             if manifold and k < K:
                 part = {key: pad_samples(v, K, float("inf") if key == "sample_gap" else 0.0)
                         if key.startswith("sample_") else v for key, v in part.items()}

@@ -53,6 +53,7 @@ class MaskBank:
     radius: torch.Tensor  # [M] disc radius (scene units), 0 for other shapes
     grid_id: torch.Tensor  # [M] row of ``sdf`` (0 for discs, which use the exact formula)
     sdf: torch.Tensor  # [G, 128, 128] float16 signed distance grids (contact.mask_sdf)
+    fine: contact.FineGrids  # the same G grids at every pixel around each mask (contact.fine_sdf)
     points: torch.Tensor  # [M, K, 2] body-frame boundary samples (a disc: its centre, K times)
 
     def __len__(self) -> int:
@@ -79,6 +80,7 @@ class BankBuilder:
         self.radius: list[float] = []
         self.grid_id: list[int] = []
         self.sdf: list[np.ndarray] = [np.zeros((contact.GRID, contact.GRID), np.float16)]  # row 0: unused
+        self.fine: list[tuple[np.ndarray, np.ndarray]] = [(np.ones((2, 2), np.float16), np.zeros(2, np.float32))]
         self.points: list[np.ndarray] = []
 
     def add(self, key: tuple, mask: np.ndarray, com_px: np.ndarray, disc_radius: float = 0.0) -> int:
@@ -105,6 +107,7 @@ class BankBuilder:
             canvas[rr, cc] = True
             self.grid_id.append(len(self.sdf))
             self.sdf.append(contact.mask_sdf(canvas))
+            self.fine.append(contact.fine_sdf(mask, com_px))
             self.points.append(contact.boundary_points(rows, cols, com_px, mask.shape))
         self.keys[key] = idx
         return idx
@@ -115,13 +118,20 @@ class BankBuilder:
         rho = np.array([self.stats[i][2] for i in np.ravel(ids)], np.float64).reshape(np.shape(ids))
         return np.maximum(rho, MIN_EXTENT)
 
+    def fine_grids(self) -> contact.FineGrids:
+        sizes = [g.size for g, _ in self.fine]
+        offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        meta = torch.tensor([(o, *g.shape) for o, (g, _) in zip(offsets, self.fine)], dtype=torch.long)
+        return contact.FineGrids(torch.from_numpy(np.concatenate([g.ravel() for g, _ in self.fine])), meta,
+                                 torch.from_numpy(np.stack([o for _, o in self.fine])))
+
     def build(self) -> MaskBank:
         coords = torch.from_numpy(np.concatenate(self.coords).astype(np.int32))
         area, inertia, extent = (torch.tensor(v, dtype=torch.float32) for v in zip(*self.stats))
         return MaskBank(coords, area, inertia, extent.clamp(min=MIN_EXTENT),
                         radius=torch.tensor(self.radius, dtype=torch.float32),
                         grid_id=torch.tensor(self.grid_id, dtype=torch.long),
-                        sdf=torch.from_numpy(np.stack(self.sdf)),
+                        sdf=torch.from_numpy(np.stack(self.sdf)), fine=self.fine_grids(),
                         points=torch.from_numpy(np.stack(self.points)))
 
 
