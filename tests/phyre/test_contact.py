@@ -66,6 +66,11 @@ def test_the_fine_sdf_reads_every_pixel_near_a_mask_and_resolves_a_line_thinner_
     assert float(v[1] - v[0]) * 256 == pytest.approx(0.05 * 256, abs=0.5)
 
 
+def test_an_empty_mask_gets_a_fine_sdf_that_is_far_everywhere():
+    grid, origin = contact.fine_sdf(np.zeros((256, 256), bool), np.array([128.0, 128.0]))
+    assert (grid > 0).all() and np.isfinite(origin).all()
+
+
 def test_a_diverged_nan_point_reads_the_sdf_without_changing_the_finite_ones():
     bank, com, _, _ = _bank_with(jar_like_mask())
     pts = torch.tensor([[0.01, -0.02], [0.05, 0.03]])

@@ -47,6 +47,8 @@ def fine_sdf(mask: np.ndarray, com_px: np.ndarray) -> tuple[np.ndarray, np.ndarr
     mask's pixels, ``FINE_PAD`` px wider on every side, on the mask's own pixel grid (no canvas rounding), and
     the body-frame position (px) of the box's first pixel centre, relative to the centre of mass ``com_px``."""
     rows, cols = np.nonzero(mask)
+    if len(rows) == 0:  # an object off the canvas: nothing to touch
+        return np.ones((2, 2), np.float16), np.zeros(2, np.float32)
     r0, c0 = int(rows.min()) - FINE_PAD, int(cols.min()) - FINE_PAD
     box = np.zeros((int(rows.max()) - r0 + FINE_PAD + 1, int(cols.max()) - c0 + FINE_PAD + 1), bool)
     box[rows - r0, cols - c0] = True
