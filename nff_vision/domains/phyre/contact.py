@@ -75,20 +75,10 @@ def fine_grid_sdf(grids: FineGrids, grid_id: torch.Tensor, p: torch.Tensor) -> t
     y = torch.nan_to_num(p[..., 1] * SCENE - origin[..., 1], nan=0.0)
     xc = torch.minimum(x.clamp(min=0), (w - 1).to(x.dtype) - 1e-4)
     yc = torch.minimum(y.clamp(min=0), (h - 1).to(y.dtype) - 1e-4)
-    x0, y0 = xc.floor().long(), yc.floor().long()
-    fx, fy = xc - x0, yc - y0
-    flat = grids.values.to(p.device)
-
-    def at(dy: int, dx: int) -> torch.Tensor:
-        return flat[off + (y0 + dy) * w + (x0 + dx)].float()
-
-    a, b_, c, d = at(0, 0), at(0, 1), at(1, 0), at(1, 1)
-    value = (1 - fy) * ((1 - fx) * a + fx * b_) + fy * ((1 - fx) * c + fx * d)
-    gx = ((1 - fy) * (b_ - a) + fy * (d - c)) * SCENE
-    gy = ((1 - fx) * (c - a) + fx * (d - b_)) * SCENE
+    value, grad = bilinear(grids.values.to(p.device), off, w, xc, yc, SCENE)
     beyond = torch.stack([x - xc, y - yc], -1)  # px off the box
     dist = beyond.norm(dim=-1)
-    grad = torch.where((dist > 1e-3)[..., None], beyond / dist.clamp(min=1e-3)[..., None], torch.stack([gx, gy], -1))
+    grad = torch.where((dist > 1e-3)[..., None], beyond / dist.clamp(min=1e-3)[..., None], grad)
     return value + dist / SCENE, grad
 
 
@@ -130,17 +120,22 @@ def grid_sdf(sdf: torch.Tensor, grid_id: torch.Tensor, p: torch.Tensor) -> tuple
     # rollout still counts as diverged and a training loss as non-finite
     u = torch.nan_to_num(u, nan=0.0).clamp(0, GRID - 1 - 1e-4)
     v = torch.nan_to_num(v, nan=0.0).clamp(0, GRID - 1 - 1e-4)
+    return bilinear(sdf.reshape(-1), grid_id * GRID * GRID, GRID, u, v, SCENE / CELL)
+
+
+def bilinear(flat: torch.Tensor, base: torch.Tensor, width: int | torch.Tensor, u: torch.Tensor, v: torch.Tensor,
+             scale: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Value ``[...]`` and gradient ``[..., 2]`` (``scale``: grid cells per scene unit) of row-major grids packed
+    in ``flat``, each from ``base`` with ``width`` columns, at continuous column ``u`` and row ``v`` (already
+    within the grid)."""
     u0, v0 = u.floor().long(), v.floor().long()
     fu, fv = u - u0, v - v0
-    flat = sdf.reshape(-1)
-    base = grid_id * GRID * GRID
 
     def at(dv: int, du: int) -> torch.Tensor:
-        return flat[base + (v0 + dv) * GRID + (u0 + du)].float()
+        return flat[base + (v0 + dv) * width + (u0 + du)].float()
 
     a, b_, c, d = at(0, 0), at(0, 1), at(1, 0), at(1, 1)
     value = (1 - fv) * ((1 - fu) * a + fu * b_) + fv * ((1 - fu) * c + fu * d)
-    scale = SCENE / CELL  # grid cells per scene unit
     gx = ((1 - fv) * (b_ - a) + fv * (d - c)) * scale
     gy = ((1 - fu) * (c - a) + fu * (d - b_)) * scale
     return value, torch.stack([gx, gy], -1)

@@ -18,15 +18,14 @@ def disc(builder: BankBuilder, r: float) -> int:
     return builder.add(("ball", r), mask, np.array([128.0, 128.0]), r)
 
 
-def bar(builder: BankBuilder, length: float = 120.0, thickness: float = 8.0, y: float = BAR_Y) -> int:
-    """A level bar ``length`` × ``thickness`` px centred at (128, ``y``) px in the bank."""
+def bar(builder: BankBuilder, length: float = 120.0, thickness: float = 8.0) -> int:
+    """A level bar ``length`` × ``thickness`` px in the bank."""
     half = np.array([length, thickness]) / 2
     shapes = ObjectShapes(np.array([(-1, -1), (1, -1), (1, 1), (-1, 1)], float) * half, np.array([0, 4]),
                           np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    mask = rasterize(shapes, np.array([[[128.0, y, 0.0]]]))[0, 0]
+    mask = rasterize(shapes, np.array([[[128.0, BAR_Y, 0.0]]]))[0, 0]
     rows, cols = np.nonzero(mask)
-    key = ("bar",) if (length, thickness) == (120.0, 8.0) else ("bar", length, thickness)
-    return builder.add(key, mask, np.array([cols.mean() + 0.5, rows.mean() + 0.5]))
+    return builder.add(("bar", length, thickness), mask, np.array([cols.mean() + 0.5, rows.mean() + 0.5]))
 
 
 def scene(objects: list[tuple[int, int, float, float]], project: bool = True, **model_cfg):

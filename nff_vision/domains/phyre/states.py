@@ -80,7 +80,7 @@ class BankBuilder:
         self.radius: list[float] = []
         self.grid_id: list[int] = []
         self.sdf: list[np.ndarray] = [np.zeros((contact.GRID, contact.GRID), np.float16)]  # row 0: unused
-        self.fine: list[tuple[np.ndarray, np.ndarray]] = [(np.ones((2, 2), np.float16), np.zeros(2, np.float32))]
+        self.fine: list[tuple[np.ndarray, np.ndarray]] = [contact.fine_sdf(np.zeros((1, 1), bool), np.zeros(2))]
         self.points: list[np.ndarray] = []
 
     def add(self, key: tuple, mask: np.ndarray, com_px: np.ndarray, disc_radius: float = 0.0) -> int:
